@@ -1,0 +1,39 @@
+"""Pinhole camera model of the DVS (DESIGN.md, "Conventions")."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, kw_only=True)
+class Camera:
+    """A pinhole camera with square pixels.
+
+    Notes
+    -----
+    Pixel origin at the top-left, ``x`` to the right, ``y`` down. The field of view applies
+    to the width (and, for the square DVS128, to the height too).
+
+    Examples
+    --------
+    >>> round(Camera().focal_px, 1)
+    100.5
+    """
+
+    width: int = 128
+    """Sensor width, px (DVS128)."""
+    height: int = 128
+    """Sensor height, px (DVS128)."""
+    fov_deg: float = 65.0
+    """Horizontal field of view, degrees (paper, Sect. 5: φ = 65°)."""
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length in pixels, ``(width / 2) / tan(fov / 2)``."""
+        return (self.width / 2) / math.tan(math.radians(self.fov_deg) / 2)
+
+    @property
+    def cx(self) -> float:
+        """Column of the optical axis, px from the left edge (64 on a DVS128)."""
+        return self.width / 2

@@ -1,0 +1,95 @@
+"""Stage configurations: ``--set KEY=VALUE`` overrides and JSON round trips.
+
+Every stage has a frozen, keyword-only dataclass config. A pipeline's configuration is a
+mapping ``{section: config}`` (``{"snn": SNNConfig(...), "pole": PoleConfig(...)}``); a key
+``snn.threshold`` names the field ``threshold`` of section ``snn``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+from eventkit.errors import ConfigError
+
+
+def parse_set(item: str) -> tuple[str, str, str]:
+    """Split ``"section.field=value"`` into its three parts.
+
+    Examples
+    --------
+    >>> parse_set("snn.threshold=30")
+    ('snn', 'threshold', '30')
+    """
+    key, sep, value = item.partition("=")
+    section, dot, field = key.strip().partition(".")
+    if not sep or not dot or not section or not field:
+        raise ConfigError(f"--set {item!r}: expected SECTION.FIELD=VALUE, e.g. snn.threshold=30")
+    return section, field, value.strip()
+
+
+def _convert(value: str, kind: Any, key: str) -> Any:
+    kind = typing.get_origin(kind) or kind
+    try:
+        if kind is bool:
+            low = value.lower()
+            if low not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
+                raise ValueError(value)
+            return low in ("1", "true", "yes", "on")
+        if kind in (int, float, str):
+            return kind(value)
+        if kind is typing.Literal:
+            return value
+    except ValueError as e:
+        raise ConfigError(f"--set {key}={value}: not a valid {kind.__name__}") from e
+    return json.loads(value)
+
+
+def field_types(config_cls: type) -> dict[str, Any]:
+    """Map each field name of a config dataclass to its resolved type."""
+    hints = typing.get_type_hints(config_cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(config_cls)}
+
+
+def apply_overrides(configs: Mapping[str, Any], items: Iterable[str]) -> dict[str, Any]:
+    """Return new configs with ``--set`` overrides applied (the inputs stay unchanged).
+
+    Raises
+    ------
+    ConfigError
+        If a section or field is unknown or a value does not parse; the message lists what
+        exists.
+    """
+    out = dict(configs)
+    for item in items:
+        section, name, value = parse_set(item)
+        if section not in out:
+            raise ConfigError(
+                f"--set {item}: unknown section {section!r}; known: {', '.join(sorted(out))}"
+            )
+        types = field_types(type(out[section]))
+        if name not in types:
+            raise ConfigError(
+                f"--set {item}: {section} has no parameter {name!r}; "
+                f"known: {', '.join(sorted(types))}"
+            )
+        converted = _convert(value, types[name], f"{section}.{name}")
+        try:
+            out[section] = dataclasses.replace(out[section], **{name: converted})
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"--set {item}: {e}") from e
+    return out
+
+
+def to_jsonable(configs: Mapping[str, Any]) -> dict[str, Any]:
+    """Turn ``{section: dataclass}`` into plain dicts, for the ``config`` attribute."""
+    return {k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v
+            for k, v in configs.items()}
+
+
+def dumps(configs: Mapping[str, Any]) -> str:
+    """JSON text of a configuration mapping, keys sorted, for storing in files."""
+    return json.dumps(to_jsonable(configs), sort_keys=True)

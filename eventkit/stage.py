@@ -1,0 +1,31 @@
+"""The stage protocol shared by the online loop and offline replay.
+
+A stage holds a frozen config and an explicit state made by :meth:`Stage.reset`. Feeding a
+stream whole or cut into chunks gives identical outputs:
+
+>>> # out = np.concatenate([stage.process(c) for c in chunks] + [stage.finish()])
+
+``process`` never modifies its input and returns arrays that share no memory with the
+state.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+
+class Stage(Protocol):
+    """What every processing stage provides."""
+
+    config: Any
+
+    def reset(self) -> None:
+        """Return to the state of a freshly built stage."""
+
+    def process(self, chunk: np.ndarray) -> np.ndarray:
+        """Consume one chunk of input, return the outputs it completes."""
+
+    def finish(self) -> np.ndarray:
+        """Signal the end of the stream, return whatever outputs were still pending."""
