@@ -1,0 +1,5 @@
+import sys
+
+from eventkit.cli import main
+
+sys.exit(main())

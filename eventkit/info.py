@@ -1,0 +1,70 @@
+"""Summaries of recordings and importable files (``eventkit info``)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from eventkit.importers import detect_format, open_source
+from eventkit.recording import Recording
+
+
+def _span(n: int, t_start: int | None, t_end: int | None) -> dict[str, Any]:
+    duration = (t_end - t_start) / 1e6 if n else 0.0
+    return {
+        "events": n,
+        "t_start_us": t_start,
+        "t_end_us": t_end,
+        "duration_s": duration,
+        "rate_eps": n / duration if duration > 0 else 0.0,
+    }
+
+
+def recording_info(path: str | os.PathLike) -> dict[str, Any]:
+    """Summary of an eventkit recording; times are absolute (``t_offset`` added)."""
+    with Recording(path) as rec:
+        n = len(rec)
+        off = rec.t_offset
+        info = {"file": str(path), "format": "eventkit", "width": rec.width,
+                "height": rec.height}
+        info |= _span(n, off + rec.t_start if n else None, off + rec.t_end if n else None)
+        info |= {"complete": rec.complete, "schema": rec.meta.schema,
+                 "source": rec.meta.source, "groups": rec.groups(),
+                 "created_by": rec.meta.created_by}
+    return info
+
+
+def source_info(path: str | os.PathLike, *, format: str = "auto", width: int | None = None,
+                height: int | None = None) -> dict[str, Any]:
+    """Summary of any importable file, streamed chunk by chunk (bounded memory)."""
+    src = open_source(path, format, width=width, height=height)
+    n, t_start, t_end = 0, None, None
+    for chunk in src.chunks():
+        if len(chunk):
+            t_start = int(chunk["t"][0]) if t_start is None else t_start
+            t_end = int(chunk["t"][-1])
+            n += len(chunk)
+    info = {"file": str(path), "format": src.format, "width": src.width,
+            "height": src.height}
+    info |= _span(n, t_start, t_end)
+    info |= {"complete": True, "schema": None, "source": src.format, "groups": [],
+             "extra": src.extra}
+    return info
+
+
+def info(path: str | os.PathLike, *, format: str = "auto", width: int | None = None,
+         height: int | None = None) -> dict[str, Any]:
+    """Summary of ``path``: an eventkit recording, or any file :mod:`eventkit.importers` reads.
+
+    Returns
+    -------
+    dict
+        ``events``, ``width``, ``height``, ``t_start_us``, ``t_end_us``, ``duration_s``,
+        ``rate_eps``, ``complete``, ``schema`` (None for a foreign file), ``groups``,
+        ``format``, ``source``, and for foreign files ``extra`` (e.g. skipped records).
+    """
+    fmt = detect_format(path) if format == "auto" else format
+    if fmt == "eventkit":
+        return recording_info(path)
+    return source_info(Path(path), format=fmt, width=width, height=height)

@@ -1,0 +1,319 @@
+"""Reading and writing eventkit recordings (schema 1, see :mod:`eventkit.schema`).
+
+The event part follows DSEC's layout (``/events/{t,x,y,p}``, ``/ms_to_idx``,
+``/t_offset``), so DSEC's ``EventSlicer`` reads our files.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> from eventkit.events import make_events
+>>> path = pathlib.Path(tempfile.mkdtemp()) / "rec.h5"
+>>> with RecordingWriter(path, width=128, height=128, source="doc", t_offset=0) as w:
+...     w.append(make_events([10, 1500, 2500], [1, 2, 3], [4, 5, 6], [1, 0, 1]))
+>>> with Recording(path) as rec:
+...     len(rec), rec.time_window(1000, 3000)["t"].tolist()
+(3, [1500, 2500])
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+import hdf5plugin  # noqa: F401  (registers the Blosc filter for reading)
+import numpy as np
+
+from eventkit._version import __version__
+from eventkit.errors import CorruptFileError, EventkitError, NotARecordingError
+from eventkit.events import EVENT_DTYPE, check_bounds, check_monotonic
+from eventkit.h5out import H5Output
+from eventkit.schema import (
+    EVENT_FIELDS,
+    MS_TO_IDX_DTYPE,
+    REQUIRED_DATASETS,
+    RecordingMeta,
+    ms_to_idx_entries,
+)
+
+
+class RecordingWriter:
+    """Stream events (and other groups) into a recording file.
+
+    Parameters
+    ----------
+    path : path-like
+        Final file name; written as ``<path>.partial`` and renamed by :meth:`close`.
+    width, height : int
+        Sensor size, px; every appended event is checked against it.
+    source : str
+        ``sim`` or the format imported from.
+    config : mapping, optional
+        Every parameter that produced the file (stored as JSON in the ``config`` attribute).
+    t_offset : int, optional
+        µs subtracted from every timestamp. Default: the first event's timestamp.
+    fov_deg : float
+        Horizontal field of view, degrees.
+    force : bool
+        Overwrite an existing file.
+    compression : str
+        See :data:`eventkit.h5out.COMPRESSIONS`; Blosc-LZ4 by default (as DSEC).
+    flush_interval_s : float
+        The file is flushed at least this often while appending.
+
+    Notes
+    -----
+    ``ms_to_idx`` is extended with every append, so a file that was flushed but never closed
+    is still sliceable by time up to its last flush. :meth:`close` adds the final entry
+    (``len(events)`` for the millisecond after the last event) and sets ``complete=True``.
+    """
+
+    def __init__(self, path, *, width: int, height: int, source: str,
+                 config: Mapping[str, Any] | None = None, t_offset: int | None = None,
+                 fov_deg: float = 65.0, force: bool = False, compression: str = "blosc-lz4",
+                 flush_interval_s: float = 1.0):
+        self.meta = RecordingMeta(
+            sensor_width=int(width), sensor_height=int(height), source=source,
+            created_by=f"eventkit {__version__}", complete=False, fov_deg=fov_deg,
+            config=dict(config or {}),
+        )
+        self.out = H5Output(path, force=force, compression=compression,
+                            flush_interval_s=flush_interval_s)
+        self.path = self.out.path
+        self.t_offset = t_offset
+        self.n_events = 0
+        self._next_ms = 0
+        self._last_t: int | None = None
+        self.out.h5.attrs.update(self.meta.to_attrs())
+        for name, dtype in EVENT_FIELDS.items():
+            self.out.create(f"events/{name}", dtype)
+        self.out.create("ms_to_idx", MS_TO_IDX_DTYPE)
+        if t_offset is not None:
+            self._write_t_offset(t_offset)
+
+    def _write_t_offset(self, t_offset: int) -> None:
+        self.t_offset = int(t_offset)
+        self.out.h5.create_dataset("t_offset", data=np.int64(self.t_offset))
+
+    def append(self, events: np.ndarray) -> None:
+        """Append a chunk of events (absolute µs; ``t_offset`` is subtracted here).
+
+        Raises
+        ------
+        NonMonotonicTimestampsError
+            If a timestamp is smaller than its predecessor (in this or an earlier chunk).
+        OutOfBoundsError
+            If an event lies outside the sensor.
+        """
+        if len(events) == 0:
+            return
+        where = str(self.path)
+        check_monotonic(events["t"], previous=self._last_t, offset=self.n_events, where=where)
+        check_bounds(events, self.meta.sensor_width, self.meta.sensor_height,
+                     offset=self.n_events, where=where)
+        if self.t_offset is None:
+            self._write_t_offset(int(events["t"][0]))
+        t = events["t"].astype(np.int64) - self.t_offset
+        if t[0] < 0:
+            raise EventkitError(
+                f"{where}: event index {self.n_events} at {int(events['t'][0])} us lies before "
+                f"t_offset {self.t_offset} us"
+            )
+        last_ms = int(t[-1]) // 1000
+        self.out.append("ms_to_idx", ms_to_idx_entries(t, self._next_ms, last_ms, self.n_events))
+        self._next_ms = last_ms + 1
+        for name in ("x", "y", "p"):
+            self.out.append(f"events/{name}", events[name])
+        self.out.append("events/t", t)  # last, so a reader never sees t ahead of x/y/p
+        self.n_events += len(events)
+        self._last_t = int(events["t"][-1])
+
+    def append_group(self, group: str, **columns: np.ndarray) -> None:
+        """Append rows to datasets of another group (``robot``, ``ground_truth``, ...)."""
+        self.out.append_columns(group, columns)
+
+    def set_attrs(self, group: str, **attrs: Any) -> None:
+        """Set attributes on a group (created if needed); ``/`` is the root."""
+        self.out.h5.require_group(group).attrs.update(attrs)
+
+    def close(self, *, complete: bool = True) -> Path:
+        """Finish the file and move it to its final name.
+
+        ``complete=False`` keeps a stream that was interrupted (Ctrl-C) readable under the
+        final name with ``complete=False``.
+        """
+        if self.t_offset is None:
+            self._write_t_offset(0)
+        self.out.append("ms_to_idx", np.array([self.n_events], dtype=MS_TO_IDX_DTYPE))
+        self.out.h5.attrs["complete"] = bool(complete)
+        return self.out.close()
+
+    def discard(self) -> None:
+        """Abandon the file: nothing is left under the final or the temporary name."""
+        self.out.discard()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.close()
+        else:
+            self.discard()
+
+
+def is_recording(path) -> bool:
+    """True if ``path`` is an HDF5 file with the ``eventkit_schema`` attribute."""
+    try:
+        with h5py.File(path, "r") as h5:
+            return "eventkit_schema" in h5.attrs
+    except OSError:
+        return False
+
+
+class Recording:
+    """A lazily read recording: nothing but the metadata is loaded at open.
+
+    Parameters
+    ----------
+    path : path-like
+        An eventkit recording (also one that was interrupted: ``complete=False``).
+
+    Notes
+    -----
+    Times taken and returned by the methods are relative to ``t_offset`` (µs), as stored in
+    ``/events/t``; add :attr:`t_offset` for the file's absolute time.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        where = str(self.path)
+        if not self.path.exists():
+            raise EventkitError(f"{where}: no such file")
+        try:
+            # A small chunk cache per dataset keeps windowed reads bounded (HDF5 2 defaults
+            # to several MiB per dataset); two 512 KiB chunks suffice for sequential reads.
+            self.h5 = h5py.File(self.path, "r", rdcc_nbytes=1 << 20, rdcc_nslots=521)
+        except OSError as e:
+            raise CorruptFileError(f"{where}: not a readable HDF5 file ({e})") from e
+        try:
+            self.meta = RecordingMeta.from_attrs(self.h5.attrs, where=where)
+            for name in REQUIRED_DATASETS:
+                if name not in self.h5:
+                    raise NotARecordingError(f"{where}: missing dataset /{name}")
+        except Exception:
+            self.h5.close()
+            raise
+        self._ds = {name: self.h5[f"events/{name}"] for name in EVENT_FIELDS}
+        self._ms = self.h5["ms_to_idx"]
+        self.t_offset = int(self.h5["t_offset"][()])
+        # An interrupted file may hold a few more rows in one column than another.
+        self.n_events = min(ds.shape[0] for ds in self._ds.values())
+
+    @property
+    def width(self) -> int:
+        return self.meta.sensor_width
+
+    @property
+    def height(self) -> int:
+        return self.meta.sensor_height
+
+    @property
+    def complete(self) -> bool:
+        return self.meta.complete
+
+    @property
+    def config(self) -> Mapping[str, Any]:
+        return self.meta.config
+
+    def __len__(self) -> int:
+        return self.n_events
+
+    def groups(self) -> list[str]:
+        """Top-level groups present (``events``, ``robot``, ...)."""
+        return sorted(k for k, v in self.h5.items() if isinstance(v, h5py.Group))
+
+    @property
+    def t_start(self) -> int | None:
+        """Timestamp of the first event, µs relative to ``t_offset`` (None when empty)."""
+        return int(self._ds["t"][0]) if self.n_events else None
+
+    @property
+    def t_end(self) -> int | None:
+        """Timestamp of the last event, µs relative to ``t_offset`` (None when empty)."""
+        return int(self._ds["t"][self.n_events - 1]) if self.n_events else None
+
+    def events(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Events ``start:stop`` by index, as an :data:`EVENT_DTYPE` array."""
+        stop = self.n_events if stop is None else min(stop, self.n_events)
+        start = min(max(start, 0), stop)
+        out = np.empty(stop - start, dtype=EVENT_DTYPE)
+        for name, ds in self._ds.items():
+            out[name] = ds[start:stop]
+        return out
+
+    def index_at(self, t_us: int) -> int:
+        """Index of the first event with ``t >= t_us`` (relative µs), through ``ms_to_idx``."""
+        if t_us <= 0:
+            return 0
+        k = t_us // 1000
+        n_ms = self._ms.shape[0]
+        if k + 1 < n_ms:
+            lo, hi = int(self._ms[k]), int(self._ms[k + 1])
+        else:  # beyond the index (an interrupted file): search the unindexed tail
+            lo, hi = (int(self._ms[n_ms - 1]) if n_ms else 0), self.n_events
+        lo, hi = min(lo, self.n_events), min(hi, self.n_events)
+        return lo + int(np.searchsorted(self._ds["t"][lo:hi], t_us, side="left"))
+
+    def time_window(self, t0: int, t1: int) -> np.ndarray:
+        """Events with ``t0 <= t < t1`` (relative µs)."""
+        return self.events(self.index_at(t0), self.index_at(t1))
+
+    def iter_time_windows(self, window_us: int, *, t0: int = 0,
+                          t1: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
+        """Yield ``(window_start, events)`` for consecutive windows of ``window_us``.
+
+        Windows start at ``t0`` (default 0) and cover the file up to its last event (or
+        ``t1``). Empty windows are yielded too, so the window start advances regularly.
+        Memory holds one window at a time.
+        """
+        if window_us <= 0:
+            raise EventkitError(f"window must be positive, got {window_us} us")
+        if t1 is None:
+            t1 = (self.t_end or 0) + 1
+        start = t0
+        i0 = self.index_at(t0)
+        while start < t1:
+            stop = min(start + window_us, t1)
+            i1 = self.index_at(stop)
+            yield start, self.events(i0, i1)
+            start, i0 = stop, i1
+
+    def iter_chunks(self, n_events: int) -> Iterator[np.ndarray]:
+        """Yield consecutive chunks of at most ``n_events`` events."""
+        if n_events <= 0:
+            raise EventkitError(f"chunk size must be positive, got {n_events}")
+        for start in range(0, self.n_events, n_events):
+            yield self.events(start, start + n_events)
+
+    def read_group(self, group: str) -> dict[str, np.ndarray]:
+        """All datasets of a group as arrays (for the small groups: robot, ground truth)."""
+        if group not in self.h5:
+            raise NotARecordingError(f"{self.path}: no group /{group}")
+        return {k: v[()] for k, v in self.h5[group].items() if isinstance(v, h5py.Dataset)}
+
+    def close(self) -> None:
+        self.h5.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def open_recording(path: str | os.PathLike) -> Recording:
+    """Open an eventkit recording for reading (see :class:`Recording`)."""
+    return Recording(path)
