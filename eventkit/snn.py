@@ -1,0 +1,641 @@
+"""The spiking Hough network of the paper's Algorithm 1: 180x180 LIF neurons detecting lines.
+
+Every event ``(t, x, y, p)`` excites, for each angle ``theta = 0..179`` deg, the neuron
+``(theta, rho)`` with ``rho = floor(x sin(theta) + y cos(theta) + 0.5)``, ``rho = 1..180``
+(a ``rho`` outside that range excites nothing). A neuron's potential leaks linearly toward 0
+at ``decay_per_ms``, an ON event adds +1 and an OFF event -1, and when ``|v|`` reaches
+``threshold`` the neuron emits a spike ``(t, theta, rho, sign v)`` and it and its 7x7
+neighbourhood are reset to 0 (local inhibition).
+
+The arithmetic is fixed exactly (see ``docs/snn.md`` and DESIGN.md), because the network is
+chaotic: potentials are integers, in units of ``1/scale`` of the paper's unit, where ``scale``
+is the smallest integer that makes the input, the leak per microsecond and the threshold
+integers (10,000 for the paper's values: input 10,000, leak 3 per µs, threshold 400,000).
+
+Two implementations compute the same spikes: :class:`HoughSNN` (a numba kernel behind the
+stage protocol) and :func:`reference_hough` (plain Python, the oracle for the tests).
+
+Examples
+--------
+>>> from eventkit.synthetic import straight_edge
+>>> events = straight_edge(90, 60, n_events=400, duration_us=1000, rng=0)
+>>> spikes = HoughSNN().process(events)
+>>> spikes[0]["theta"], spikes[0]["rho"], spikes[0]["polarity"]
+(np.int16(90), np.int16(60), np.int8(1))
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numba
+import numpy as np
+
+from eventkit.errors import ConfigError, EventkitError, OutOfBoundsError
+from eventkit.events import EVENT_DTYPE, SPIKE_DTYPE, check_bounds, check_monotonic
+
+__all__ = ["N_THETA", "N_RHO", "SNNConfig", "SNNState", "HoughSNN", "reference_hough"]
+
+N_THETA = 180
+"""Number of angles: ``theta = 0..179`` degrees, 1 degree apart (paper, Sect. 4.1)."""
+
+N_RHO = 180
+"""Number of distances: ``rho = 1..180`` px, about 128 * sqrt(2) (paper, Sect. 4.1)."""
+
+_SIN = np.sin(np.deg2rad(np.arange(N_THETA, dtype=np.float64)))
+_COS = np.cos(np.deg2rad(np.arange(N_THETA, dtype=np.float64)))
+
+# The kernel runs its per-angle loops in blocks of _BLOCK angles (the vector loops then need
+# no scalar tail); the tables are padded with angles whose rho is never valid.
+_BLOCK = 8
+_SIN_K = np.concatenate([_SIN, np.full(2 * _BLOCK, -1000.0)])
+_COS_K = np.concatenate([_COS, np.full(2 * _BLOCK, -1000.0)])
+for _a in (_SIN, _COS, _SIN_K, _COS_K):
+    _a.flags.writeable = False
+
+# Index of the dummy cell, after the 180 x 180 neurons, that absorbs the angles of an event
+# whose rho is outside 1..180 (it always stays 0).
+_DUMMY = N_THETA * N_RHO
+
+# Potentials are int32. Threshold + input must fit in 2**29 units, and the leak term of the
+# encoding (leak * (t - t_base)) is kept below 2**30 by moving t_base forward (exactly).
+_MAX_UNITS = 2**29
+_REBASE = 2**30
+
+
+def _exact(value: float) -> Fraction:
+    """The decimal number a user wrote (``0.3``, not the binary double nearest to it)."""
+    return Fraction(repr(float(value)))
+
+
+def _check_number(name: str, value, *, minimum: float, strict: bool) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"snn.{name}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v < minimum or (strict and v == minimum):
+        op = ">" if strict else ">="
+        raise ConfigError(f"snn.{name}: must be finite and {op} {minimum}, got {value!r}")
+
+
+def _check_int(name: str, value, *, minimum: int, maximum: int | None = None) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ConfigError(f"snn.{name}: expected an integer, got {value!r}")
+    if value < minimum or (maximum is not None and value > maximum):
+        upper = "" if maximum is None else f" and <= {maximum}"
+        raise ConfigError(f"snn.{name}: must be >= {minimum}{upper}, got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SNNConfig:
+    """Parameters of the Hough network.
+
+    Examples
+    --------
+    >>> SNNConfig().integer_units()
+    (10000, 3, 400000)
+    >>> SNNConfig(decay_per_ms=0.25).integer_units()
+    (4000, 1, 160000)
+    >>> SNNConfig(threshold=30.5, decay_per_ms=0.05).integer_units()
+    (20000, 1, 610000)
+    """
+
+    threshold: float = 40.0
+    """Firing threshold v_th on ``|v|``, in inputs (paper, Algorithm 1: v_th = 40)."""
+
+    decay_per_ms: float = 0.3
+    """Leak lambda of ``|v|``, inputs per millisecond (paper, Algorithm 1: 0.3/ms)."""
+
+    inhibition: int = 3
+    """Half-size of the reset neighbourhood: ``theta +- 3``, ``rho +- 3`` is the paper's 7x7
+    local inhibition (Sect. 4.1); 0 resets only the neuron that fired."""
+
+    refractory_us: int = 0
+    """Refractory period, µs: a neuron that fired ignores its input for this long (the
+    paper's background section describes one but gives no value; DESIGN.md: default 0)."""
+
+    def __post_init__(self) -> None:
+        _check_number("threshold", self.threshold, minimum=0.0, strict=True)
+        _check_number("decay_per_ms", self.decay_per_ms, minimum=0.0, strict=False)
+        _check_int("inhibition", self.inhibition, minimum=0, maximum=N_THETA - 1)
+        _check_int("refractory_us", self.refractory_us, minimum=0)
+        self.integer_units()  # raises ConfigError if not exactly representable
+
+    def integer_units(self) -> tuple[int, int, int]:
+        """The exact integer arithmetic: ``(input, leak per µs, threshold)``.
+
+        All three are integers in units of ``1/input`` of the paper's unit; ``input`` is the
+        smallest integer that makes the leak per microsecond (``decay_per_ms / 1000``) and the
+        threshold integers. The values are read as the decimals written (``0.3`` is 3/10).
+
+        Raises
+        ------
+        ConfigError
+            If the values need so fine a unit that the integers would not fit (e.g.
+            ``decay_per_ms=1/3``, which has no finite decimal).
+        """
+        lam = _exact(self.decay_per_ms) / 1000
+        thr = _exact(self.threshold)
+        scale = math.lcm(lam.denominator, thr.denominator)
+        thr_units = thr * scale
+        if thr_units + scale > _MAX_UNITS:
+            raise ConfigError(
+                f"snn.threshold={self.threshold!r}, snn.decay_per_ms={self.decay_per_ms!r}: "
+                f"not representable exactly as integers (a unit of 1/{scale} is needed); "
+                "use values with fewer decimals"
+            )
+        return int(scale), int(lam * scale), int(thr_units)
+
+
+@dataclass
+class SNNState:
+    """Everything :class:`HoughSNN` remembers between chunks (plain NumPy, picklable).
+
+    Attributes
+    ----------
+    w : (180 * 180 + 1,) int32 ndarray
+        Encoded potentials of neuron ``(theta, rho)`` at index ``theta * 180 + rho - 1``
+        (the last cell is a dummy that stays 0): ``w = 0`` for ``v = 0``, otherwise
+        ``w = sign(v) * (|v| + leak * (t_last - t_base))`` in integer units. The decayed
+        magnitude at a time ``t`` is then ``max(|w| - leak * (t - t_base), 0)``, which is
+        exactly ``max(|v| - leak * (t - t_last), 0)``: one array holds both ``v`` and
+        ``t_last``.
+    refractory_until : (180 * 180 + 1,) or (0,) int64 ndarray
+        Time (µs) before which each neuron ignores its input; empty when
+        ``refractory_us == 0``.
+    t_base : int or None
+        Time origin of the encoding, µs: the first event's time, moved forward (exactly) when
+        the leak term would leave the int32 range. None before any event.
+    t_prev : int or None
+        Timestamp of the last event processed, µs.
+    n_events : int
+        Number of events processed so far.
+    """
+
+    w: np.ndarray
+    refractory_until: np.ndarray
+    t_base: int | None = None
+    t_prev: int | None = None
+    n_events: int = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _rebase(w, leak_units, dt):
+    """Move the encoding's time origin forward by ``dt`` µs (exact)."""
+    if dt >= 2**31:
+        w[:] = 0  # leak_units >= 1, so every |v| has decayed to 0
+        return
+    d = leak_units * dt
+    for q in range(w.shape[0]):
+        wv = np.int64(w[q])
+        if wv > 0:
+            m = wv - d
+            w[q] = m if m > 0 else 0
+        elif wv < 0:
+            m = -wv - d
+            w[q] = -m if m > 0 else 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _theta_range_kernel(width, height, sin_t, cos_t):
+    """First and one-past-last angle with a valid rho, for every pixel (row-major)."""
+    lo = np.zeros(width * height, np.uint8)
+    hi = np.zeros(width * height, np.uint8)
+    for yy in range(height):
+        for xx in range(width):
+            xf = np.float64(xx)
+            yf = np.float64(yy)
+            first = -1
+            last = -1
+            for j in range(N_THETA):
+                u = xf * sin_t[j] + yf * cos_t[j] + 0.5
+                if u >= 1.0 and u < N_RHO + 1.0:
+                    if first < 0:
+                        first = j
+                    last = j
+            if first >= 0:
+                lo[yy * width + xx] = first
+                hi[yy * width + xx] = last + 1
+    return lo, hi
+
+
+@functools.lru_cache(maxsize=8)
+def _theta_ranges(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel angle ranges for a sensor (a constant of the sensor size, not state)."""
+    lo, hi = _theta_range_kernel(width, height, _SIN, _COS)
+    lo.flags.writeable = False
+    hi.flags.writeable = False
+    return lo, hi
+
+
+@numba.njit(cache=True, nogil=True)
+def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, width,
+                  sin_t, cos_t, t_base, max_dt, input_units, leak_units, threshold_units,
+                  inhibition, refractory_us, out_t, out_theta, out_rho, out_pol):
+    """Run events ``start..`` through the network.
+
+    Returns ``(next event, spikes written, t_base)``. Stops early, before an event, when
+    fewer than 180 output slots are left, so that the caller can empty the buffers and call
+    again. ``max_dt`` is the largest ``t - t_base`` (µs) for which ``leak_units * (t -
+    t_base)`` stays below 2**30; beyond it the time origin moves forward.
+
+    Per event: (1) the flat neuron index of every angle in the pixel's range (an invalid
+    rho, or a neuron in its refractory period, goes to the dummy cell, which is reset to 0
+    after each event); (2) gather the potentials; (3) decay, add and test them all,
+    vectorised; (4) if none fired, scatter them back; otherwise write back those before the
+    first firing angle and go on one angle at a time, so that each reset is seen by the
+    angles after it.
+    """
+    n = t.shape[0]
+    cap = out_t.shape[0]
+    nbuf = sin_t.shape[0]
+    idx = np.empty(nbuf, np.uint32)
+    wl = np.empty(nbuf, np.int32)
+    nw = np.empty(nbuf, np.int32)
+    zero = np.int32(0)
+    thr = np.int32(threshold_units)
+    s_on = np.int32(input_units)
+    s_off = np.int32(-input_units)
+    k = 0
+    i = start
+    while i < n:
+        if cap - k < N_THETA:
+            break
+        ti = t[i]
+        dt = ti - t_base
+        if dt > max_dt:
+            _rebase(w, leak_units, dt)
+            t_base = ti
+            dt = 0
+        lt = np.int32(leak_units * dt)
+        s = s_on if p[i] != 0 else s_off
+        xi = np.int64(x[i])
+        yi = np.int64(y[i])
+        pix = yi * width + xi
+        lo = np.int64(theta_lo[pix])
+        m = (np.int64(theta_hi[pix]) - lo + (_BLOCK - 1)) // _BLOCK * _BLOCK
+        xf = np.float64(xi)
+        yf = np.float64(yi)
+        # (1) rho = floor(u) is valid iff 1 <= u < 181, and then floor(u) == int(u).
+        for q in range(m):
+            j = lo + q
+            u = xf * sin_t[j] + yf * cos_t[j] + 0.5
+            ok = (u >= 1.0) & (u < N_RHO + 1.0)
+            r = np.int32(u)
+            idx[q] = j * N_RHO + r - 1 if ok else _DUMMY
+        if use_refr:
+            # A neuron in its refractory period has v = 0 and ignores its input: leaving it
+            # alone is the same, so its input goes to the dummy cell.
+            for q in range(m):
+                if ti < refr[idx[q]]:
+                    idx[q] = _DUMMY
+        # (2) gather
+        for q in range(m):
+            wl[q] = w[idx[q]]
+        # (3) |v| <- max(|v| - leak (t - t_last), 0) with the sign kept; v <- v + s.
+        # The dummy cell is 0 when gathered, so its v is s: it can fire only if the
+        # threshold is one input or less, and (4) then skips it.
+        fire = False
+        for q in range(m):
+            wv = wl[q]
+            a = max(abs(wv) - lt, zero)
+            v = (a if wv > 0 else -a) + s
+            fire |= abs(v) >= thr
+            nw[q] = v + lt if v > 0 else (v - lt if v < 0 else zero)
+        # (4) scatter
+        if not fire:
+            for q in range(m):
+                w[idx[q]] = nw[q]
+        else:
+            q0 = 0
+            while True:
+                wv = wl[q0]
+                a = max(abs(wv) - lt, zero)
+                v = (a if wv > 0 else -a) + s
+                if abs(v) >= thr and idx[q0] != _DUMMY:
+                    break
+                q0 += 1
+                if q0 == m:
+                    break
+            for q in range(q0):
+                w[idx[q]] = nw[q]
+            for q in range(q0, m):
+                f = idx[q]
+                if f == _DUMMY:
+                    continue
+                wv = w[f]
+                a = max(abs(wv) - lt, zero)
+                v = (a if wv > 0 else -a) + s
+                if abs(v) >= thr:
+                    j = lo + q
+                    c = np.int64(f) - j * N_RHO
+                    out_t[k] = ti
+                    out_theta[k] = j
+                    out_rho[k] = c + 1
+                    out_pol[k] = 1 if v > 0 else -1
+                    k += 1
+                    for jj in range(max(j - inhibition, 0), min(j + inhibition, N_THETA - 1) + 1):
+                        for cc in range(max(c - inhibition, 0), min(c + inhibition, N_RHO - 1) + 1):
+                            w[jj * N_RHO + cc] = zero
+                    if use_refr:
+                        refr[f] = ti + refractory_us
+                else:
+                    w[f] = v + lt if v > 0 else (v - lt if v < 0 else zero)
+        w[_DUMMY] = zero
+        i += 1
+    return i, k, t_base
+
+
+def _empty_spikes() -> np.ndarray:
+    return np.empty(0, dtype=SPIKE_DTYPE)
+
+
+def _as_events(events, width: int, height: int, offset: int) -> np.ndarray:
+    """Check an event chunk; return it, or a converted copy if its dtype is not EVENT_DTYPE."""
+    if not isinstance(events, np.ndarray) or events.ndim != 1:
+        raise EventkitError(
+            f"HoughSNN.process: expected a 1-D structured event array (EVENT_DTYPE), got "
+            f"{type(events).__name__} {getattr(events, 'shape', '')}".rstrip()
+        )
+    if events.dtype == EVENT_DTYPE:
+        check_bounds(events, width, height, offset=offset, where="HoughSNN input")
+        return events
+    names = events.dtype.names
+    if names is None:
+        raise EventkitError(
+            f"HoughSNN.process: expected a structured event array with the fields t, x, y, p, "
+            f"got dtype {events.dtype}; build it with eventkit.events.make_events"
+        )
+    missing = [f for f in ("t", "x", "y", "p") if f not in names]
+    if missing:
+        raise EventkitError(
+            f"HoughSNN.process: event array lacks the field(s) {', '.join(missing)} "
+            f"(dtype {events.dtype}); build it with eventkit.events.make_events"
+        )
+    for f in ("t", "x", "y", "p"):
+        if events.dtype[f].kind not in "iub":
+            raise EventkitError(
+                f"HoughSNN.process: field {f!r} must be integer, got {events.dtype[f]}"
+            )
+    for f, size in (("x", width), ("y", height)):
+        col = events[f]
+        if col.size and (col.min() < 0 or col.max() >= size):
+            i = int(np.flatnonzero((col < 0) | (col >= size))[0])
+            raise OutOfBoundsError(
+                f"HoughSNN input: event index {offset + i} at (x={int(events['x'][i])}, "
+                f"y={int(events['y'][i])}) lies outside the {width}x{height} sensor; "
+                "pass the right width/height"
+            )
+    out = np.empty(events.shape[0], dtype=EVENT_DTYPE)
+    out["t"] = events["t"]
+    out["x"] = events["x"]
+    out["y"] = events["y"]
+    out["p"] = events["p"] != 0
+    return out
+
+
+class HoughSNN:
+    """The Hough network as a stage: events in, line spikes out.
+
+    Parameters
+    ----------
+    config : SNNConfig, optional
+        Threshold, leak, inhibition and refractory period; the paper's by default.
+    width, height : int
+        Sensor size, px; events outside it are rejected. Pixels farther than 180 px from the
+        origin simply excite fewer neurons.
+
+    Notes
+    -----
+    ``process`` is chunking-invariant: any cut of a stream into chunks gives byte-identical
+    spikes. It never modifies its input, returns fresh arrays, and the whole state is the
+    picklable :class:`SNNState` in ``self.state``. Spikes come in event order, and within one
+    event in order of ``theta``. Besides the state, the kernel reads two constant tables: the
+    sin/cos of each angle and, per pixel, the range of angles whose rho lies in 1..180
+    (2 bytes per pixel), see :attr:`table_nbytes`.
+
+    Examples
+    --------
+    >>> from eventkit.events import make_events
+    >>> snn = HoughSNN()
+    >>> ev = make_events([0] * 40, [40] * 40, [0] * 40, [1] * 40)
+    >>> spikes = snn.process(ev)       # 40 ON inputs at one pixel fire theta = 1, 5, ..., 177
+    >>> len(spikes), spikes["theta"][:3].tolist(), spikes["rho"][:3].tolist()
+    (45, [1, 5, 9], [1, 3, 6])
+    >>> len(snn.finish())
+    0
+    """
+
+    def __init__(self, config: SNNConfig | None = None, *, width: int = 128,
+                 height: int = 128) -> None:
+        self.config = SNNConfig() if config is None else config
+        if not isinstance(self.config, SNNConfig):
+            raise ConfigError(f"HoughSNN: config must be an SNNConfig, got {config!r}")
+        for name, v in (("width", width), ("height", height)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ConfigError(f"HoughSNN: {name} must be a positive integer, got {v!r}")
+        if width > 65536 or height > 65536:
+            raise ConfigError(f"HoughSNN: sensor {width}x{height} exceeds 65536 px (uint16)")
+        self.width = int(width)
+        self.height = int(height)
+        self._units = self.config.integer_units()
+        self.reset()
+
+    def reset(self) -> None:
+        """Return to the state of a freshly built network (all potentials 0)."""
+        n_refr = _DUMMY + 1 if self.config.refractory_us > 0 else 0
+        self.state = SNNState(
+            w=np.zeros(_DUMMY + 1, dtype=np.int32),
+            refractory_until=np.full(n_refr, np.iinfo(np.int64).min, dtype=np.int64),
+        )
+
+    @property
+    def state_nbytes(self) -> int:
+        """Bytes of state: the encoded potentials and, if used, the refractory times."""
+        return int(self.state.w.nbytes + self.state.refractory_until.nbytes)
+
+    @property
+    def table_nbytes(self) -> int:
+        """Bytes of the constant tables the kernel reads: sin/cos and per-pixel angle ranges."""
+        lo, hi = _theta_ranges(self.width, self.height)
+        return int(_SIN_K.nbytes + _COS_K.nbytes + lo.nbytes + hi.nbytes)
+
+    def process(self, events: np.ndarray) -> np.ndarray:
+        """Feed one chunk of events; return the spikes it caused.
+
+        Parameters
+        ----------
+        events : (N,) structured ndarray of :data:`~eventkit.events.EVENT_DTYPE`
+            Time-ordered (non-decreasing ``t``, also across chunks). Other integer dtypes with
+            the fields ``t, x, y, p`` are converted (any nonzero ``p`` is ON).
+
+        Returns
+        -------
+        spikes : (M,) structured ndarray of :data:`~eventkit.events.SPIKE_DTYPE`
+            ``t`` µs, ``theta`` deg 0-179, ``rho`` px 1-180, ``polarity`` +1/-1.
+
+        Raises
+        ------
+        EventkitError
+            If ``events`` is not an event array.
+        NonMonotonicTimestampsError
+            If a timestamp is smaller than the one before it (in this or an earlier chunk).
+        OutOfBoundsError
+            If an event lies outside the ``width`` x ``height`` sensor.
+        """
+        st = self.state
+        ev = _as_events(events, self.width, self.height, st.n_events)
+        n = ev.shape[0]
+        if n == 0:
+            return _empty_spikes()
+        t = ev["t"]
+        check_monotonic(t, previous=st.t_prev, offset=st.n_events, where="HoughSNN input")
+        t_base = int(t[0]) if st.t_base is None else st.t_base
+        scale, leak, thr = self._units
+        lo, hi = _theta_ranges(self.width, self.height)
+        max_dt = (_REBASE - 1) // leak if leak > 0 else np.iinfo(np.int64).max
+        use_refr = self.config.refractory_us > 0
+        cap = max(N_THETA, min(n * N_THETA, 1 << 16))
+        out_t = np.empty(cap, np.int64)
+        out_theta = np.empty(cap, np.int16)
+        out_rho = np.empty(cap, np.int16)
+        out_pol = np.empty(cap, np.int8)
+        pieces = []
+        start = 0
+        while start < n:
+            start, k, t_base = _hough_kernel(
+                t, ev["x"], ev["y"], ev["p"], start, st.w, st.refractory_until, use_refr,
+                lo, hi, self.width, _SIN_K, _COS_K, t_base, max_dt, scale, leak, thr,
+                self.config.inhibition, self.config.refractory_us,
+                out_t, out_theta, out_rho, out_pol,
+            )
+            piece = np.empty(k, dtype=SPIKE_DTYPE)
+            piece["t"], piece["theta"] = out_t[:k], out_theta[:k]
+            piece["rho"], piece["polarity"] = out_rho[:k], out_pol[:k]
+            pieces.append(piece)
+        st.t_base = int(t_base)
+        st.t_prev = int(t[-1])
+        st.n_events += n
+        return pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
+
+    def finish(self) -> np.ndarray:
+        """End of the stream: the network holds no pending output, so no spikes."""
+        return _empty_spikes()
+
+    def potentials(self, t: int | None = None) -> np.ndarray:
+        """The membrane potentials, in the paper's units, for visualisation.
+
+        Parameters
+        ----------
+        t : int, optional
+            Time (µs) to decay the potentials to; not before the last event processed.
+            By default the time of the last event processed.
+
+        Returns
+        -------
+        v : (180, 180) float64 ndarray
+            A copy; rows ``theta`` 0-179, columns ``rho - 1``; an input counts +-1 and the
+            threshold is ``config.threshold``.
+        """
+        st = self.state
+        if st.t_base is None:
+            return np.zeros((N_THETA, N_RHO), dtype=np.float64)
+        when = st.t_prev if t is None else int(t)
+        if when < st.t_prev:
+            raise EventkitError(
+                f"HoughSNN.potentials: t={when} us is before the last event processed "
+                f"({st.t_prev} us); potentials are only known from then on"
+            )
+        scale, leak, _ = self._units
+        w = st.w[:_DUMMY].astype(np.int64).reshape(N_THETA, N_RHO)
+        mag = np.maximum(np.abs(w) - min(leak * (when - st.t_base), 2**31), 0)
+        return (np.sign(w) * mag).astype(np.float64) / scale
+
+
+def reference_hough(events: np.ndarray, config: SNNConfig | None = None, *,
+                    return_potentials: bool = False):
+    """The Hough network in plain Python: slow, simple, the oracle for :class:`HoughSNN`.
+
+    Follows Algorithm 1 and DESIGN.md literally, one event and one angle at a time, with
+    Python integers (no overflow) for the potentials and a separate ``t_last`` per neuron.
+
+    Parameters
+    ----------
+    events : (N,) structured ndarray of :data:`~eventkit.events.EVENT_DTYPE`
+        Time-ordered events (not checked).
+    config : SNNConfig, optional
+        The paper's parameters by default.
+    return_potentials : bool
+        Also return the potentials at the time of the last event.
+
+    Returns
+    -------
+    spikes : (M,) structured ndarray of :data:`~eventkit.events.SPIKE_DTYPE`
+    potentials : (180, 180) float64 ndarray
+        Only with ``return_potentials``: rows ``theta``, columns ``rho - 1``, paper units,
+        as :meth:`HoughSNN.potentials` gives them.
+
+    Examples
+    --------
+    >>> from eventkit.events import make_events
+    >>> ev = make_events([0] * 40, [40] * 40, [0] * 40, [0] * 40)
+    >>> sp = reference_hough(ev)
+    >>> len(sp), int(sp["theta"][0]), int(sp["polarity"][0])
+    (45, 1, -1)
+    """
+    cfg = SNNConfig() if config is None else config
+    # Integer units: 1/unit of an input, with the leak per µs and the threshold integers.
+    leak_per_us = Fraction(repr(float(cfg.decay_per_ms))) / 1000
+    threshold = Fraction(repr(float(cfg.threshold)))
+    unit = math.lcm(leak_per_us.denominator, threshold.denominator)
+    one = unit
+    leak = int(leak_per_us * unit)
+    v_th = int(threshold * unit)
+    sins = [float(np.sin(np.deg2rad(float(th)))) for th in range(180)]
+    coss = [float(np.cos(np.deg2rad(float(th)))) for th in range(180)]
+    v = [[0] * 180 for _ in range(180)]
+    t_last = [[0] * 180 for _ in range(180)]
+    blocked_until = [[None] * 180 for _ in range(180)]
+    h = cfg.inhibition
+    spikes = []
+    for t, x, y, p in zip(events["t"].tolist(), events["x"].tolist(), events["y"].tolist(),
+                          events["p"].tolist(), strict=True):
+        s = one if p else -one
+        for th in range(180):
+            rho = math.floor(x * sins[th] + y * coss[th] + 0.5)
+            if rho < 1 or rho > 180:
+                continue
+            col = rho - 1
+            if blocked_until[th][col] is not None and t < blocked_until[th][col]:
+                continue  # refractory: the input is ignored
+            # Algorithm 1: v <- sign(v) max(|v| - lambda (t - t_last), 0); v <- v + s
+            old = v[th][col]
+            sign = (old > 0) - (old < 0)
+            new = sign * max(abs(old) - leak * (t - t_last[th][col]), 0) + s
+            t_last[th][col] = t
+            if abs(new) >= v_th:
+                spikes.append((t, th, rho, 1 if new > 0 else -1))
+                for a in range(max(th - h, 0), min(th + h, 179) + 1):
+                    for b in range(max(col - h, 0), min(col + h, 179) + 1):
+                        v[a][b] = 0
+                if cfg.refractory_us > 0:
+                    blocked_until[th][col] = t + cfg.refractory_us
+            else:
+                v[th][col] = new
+    out = np.empty(len(spikes), dtype=SPIKE_DTYPE)
+    if spikes:
+        cols = list(zip(*spikes, strict=True))
+        out["t"], out["theta"], out["rho"], out["polarity"] = cols
+    if not return_potentials:
+        return out
+    pot = np.zeros((180, 180), dtype=np.float64)
+    if len(events):
+        t_end = int(events["t"][-1])
+        for th in range(180):
+            for col in range(180):
+                old = v[th][col]
+                sign = (old > 0) - (old < 0)
+                pot[th, col] = sign * max(abs(old) - leak * (t_end - t_last[th][col]), 0) / unit
+    return out, pot
