@@ -113,7 +113,44 @@ def _cmd_bench(args) -> int:
     else:
         import pandas as pd
 
-        print(pd.DataFrame(rows).to_string(index=False))
+        table = pd.DataFrame(rows)
+        if "machine" in table:
+            print(f"machine: {table.pop('machine').iloc[0]}")
+        for _, group in table.groupby("benchmark", sort=False):
+            print(group.dropna(axis=1, how="all").to_string(index=False))
+    return 0
+
+
+def _add_replay(sub) -> None:
+    p = sub.add_parser("replay", help="run recordings through the SNN and pole stages",
+                       description="Replay recordings (or any importable file) through the "
+                       "perception stages and write <name>.replay.h5.")
+    p.add_argument("files", nargs="+", metavar="FILE", help="recordings or importable files")
+    p.add_argument("--stage", default="pole", choices=("snn", "pole"),
+                   help="last stage to run; earlier stages run too (default: pole)")
+    p.add_argument("--out", help="output .h5 (one input) or folder for <name>.replay.h5 "
+                   "(default: beside each input)")
+    p.add_argument("--slot-ms", type=float, help="pole time slot, ms (default 50)")
+    p.add_argument("--detector", choices=("snn", "opencv"),
+                   help="line detector: the spiking network (default) or OpenCV's HoughLines")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter, e.g. snn.threshold=30 or pole.method=paper")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    _add_sensor_flags(p)
+    p.set_defaults(func=_cmd_replay)
+
+
+def _cmd_replay(args) -> int:
+    from pipelines.replay import replay_file
+
+    for path in args.files:
+        r = replay_file(path, stage=args.stage, out=args.out, sets=args.sets,
+                        slot_ms=args.slot_ms, detector=args.detector, force=args.force,
+                        width=args.width, height=args.height, many=len(args.files) > 1)
+        rows = ", ".join(f"{n} {g}" for g, n in r.rows.items())
+        speed = r.duration_s / r.seconds if r.seconds > 0 else float("inf")
+        print(f"wrote {r.output}: {rows} from {r.events} events "
+              f"({r.duration_s:.2f} s of data in {r.seconds:.2f} s, {speed:.1f}x real time)")
     return 0
 
 
@@ -124,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"eventkit {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for add in (_add_convert, _add_info, _add_bench):
+    for add in (_add_convert, _add_info, _add_replay, _add_bench):
         add(sub)
     return parser
 

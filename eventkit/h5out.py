@@ -87,43 +87,68 @@ class H5Output:
         except OSError as e:
             raise EventkitError(f"{self.path}: cannot create {self.tmp_path}: {e}") from e
         self._last_flush = time.monotonic()
+        self._datasets: dict[str, h5py.Dataset] = {}
+        self._buffers: dict[str, list[np.ndarray]] = {}
+        self._buffered_rows = 0
         self.closed = False
 
     def create(self, name: str, dtype, shape_tail: tuple[int, ...] = ()) -> h5py.Dataset:
         """Create an empty appendable dataset ``name`` with rows of shape ``shape_tail``."""
         rows = max(1, self._chunk_rows // max(1, int(np.prod(shape_tail))))
-        return self.h5.create_dataset(
+        ds = self.h5.create_dataset(
             name, shape=(0, *shape_tail), maxshape=(None, *shape_tail), dtype=dtype,
             chunks=(rows, *shape_tail), **self._compression,
         )
+        self._datasets[name] = ds
+        return ds
 
     def append(self, name: str, values: np.ndarray) -> None:
         """Append rows to dataset ``name``, creating it on first use."""
-        values = np.asarray(values)
-        ds = self.h5.get(name)
+        self._write(name, np.asarray(values))
+        self.maybe_flush()
+
+    def _write(self, name: str, values: np.ndarray) -> None:
+        ds = self._datasets.get(name)
         if ds is None:
             ds = self.create(name, values.dtype, values.shape[1:])
         n = ds.shape[0]
         if len(values):
             ds.resize(n + len(values), axis=0)
             ds[n:] = values
-        self.maybe_flush()
 
     def append_columns(self, group: str, columns: dict[str, np.ndarray]) -> None:
-        """Append one block of equal-length columns to ``group/<column>`` datasets."""
+        """Append one block of equal-length columns to ``group/<column>`` datasets.
+
+        Small blocks are buffered in memory (at most ``chunk_rows`` rows, and never past the
+        next flush), because one HDF5 resize per tiny block costs more than the data.
+        """
         for key, values in columns.items():
-            self.append(f"{group}/{key}", values)
+            values = np.array(values)  # a copy: the caller may reuse its array
+            self._buffers.setdefault(f"{group}/{key}", []).append(values)
+            self._buffered_rows += len(values)
+        if self._buffered_rows >= self._chunk_rows:
+            self._drain()
+        self.maybe_flush()
+
+    def _drain(self) -> None:
+        for name, parts in self._buffers.items():
+            if parts:
+                self._write(name, np.concatenate(parts))
+        self._buffers = {name: [] for name in self._buffers}
+        self._buffered_rows = 0
 
     def maybe_flush(self) -> None:
-        """Flush if the last flush is older than the flush interval."""
+        """Write buffers and flush if the last flush is older than the flush interval."""
         now = time.monotonic()
         if now - self._last_flush >= self._flush_interval:
+            self._drain()
             self.h5.flush()
             self._last_flush = now
 
     def close(self) -> Path:
         """Flush, close and rename to the final name; return the final path."""
         if not self.closed:
+            self._drain()
             self.h5.close()
             os.replace(self.tmp_path, self.path)
             self.closed = True

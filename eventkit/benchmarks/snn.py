@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+from eventkit.framehough import FrameHough
 from eventkit.snn import HoughSNN, SNNConfig, reference_hough
 from eventkit.synthetic import moving_edges_with_noise
 
@@ -47,7 +48,7 @@ def run(n_events: int = 2_000_000, *, seed: int = 0, reference_events: int = 20_
     fast_rate = n_events / fast_s
     ref_rate = len(sub) / ref_s
     base = {"benchmark": "snn", "state_bytes": snn.state_nbytes, "agrees": bool(agrees)}
-    return [
+    return _opencv_row(events, ref_rate, repeats) + [
         base | {"implementation": "numba", "events": n_events, "seconds": fast_s,
                 "events_per_s": fast_rate, "spikes": int(len(fast_spikes)),
                 "table_bytes": snn.table_nbytes,
@@ -56,6 +57,21 @@ def run(n_events: int = 2_000_000, *, seed: int = 0, reference_events: int = 20_
                 "seconds": ref_s, "events_per_s": ref_rate, "spikes": int(len(ref_spikes)),
                 "table_bytes": 0, "speedup_vs_reference": 1.0},
     ]
+
+
+def _opencv_row(events, ref_rate: float, repeats: int) -> list[dict]:
+    """The frame-based baseline on the same stream: 50 ms event images, cv2.HoughLines."""
+
+    def lines():
+        det = FrameHough()
+        return len(det.process(events)) + len(det.finish())
+
+    cv_s, n_lines = _best_of(repeats, lines)
+    rate = len(events) / cv_s
+    return [{"benchmark": "snn", "implementation": "opencv HoughLines (50 ms frames)",
+             "events": len(events), "seconds": cv_s, "events_per_s": rate,
+             "spikes": int(n_lines), "state_bytes": None, "table_bytes": None,
+             "speedup_vs_reference": rate / ref_rate, "agrees": None}]
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,256 @@
+"""Head-motion analysis: the snake's periodic lateral head swing (paper, Sect. 5–6, Eq. 5).
+
+While the robot goes straight its head swings sideways almost sinusoidally (paper: 0.112 m
+at 0.319 Hz). :func:`analyse_head_motion` finds the dominant frequency and amplitude of a
+lateral trajectory ``y(t)`` with sub-bin accuracy and reconstructs it;
+:func:`fit_camera_offset_model` fits Eq. 5, ``y = a·sin θ_head + b`` (paper: a = −0.124 m,
+b = −0.010 m), which the controller uses as the camera's offset.
+
+Notes
+-----
+Times are integer µs (the project's clock), lateral positions m, angles rad. Sign of ``y``:
+the camera's lateral offset from the body's axis, + to the right (the controller's sign).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from eventkit.errors import EventkitError
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class HeadMotion:
+    """Dominant sinusoid of a lateral trajectory.
+
+    The model is ``y(t) = offset + drift·τ + amplitude·sin(2π·frequency·τ + phase)`` with
+    ``τ = (t − t0_us)·1e-6`` s. (Compared by identity: it holds arrays.)
+    """
+
+    frequency_hz: float
+    """Refined frequency, Hz (least-squares sine fit)."""
+    amplitude_m: float
+    """Refined amplitude (half the peak-to-peak swing), m."""
+    phase: float
+    """Phase at ``t0_us``, rad, of the sine."""
+    offset: float
+    """Mean lateral position, m."""
+    drift_m_s: float
+    """Linear drift, m/s (0 when not fitted)."""
+    t0_us: int
+    """Time origin of ``phase`` and ``drift``, µs (the first sample)."""
+    frequency_fft_hz: float
+    """Frequency from the windowed FFT alone (Hann window, interpolated peak), Hz."""
+    amplitude_fft_m: float
+    """Amplitude from the windowed FFT alone (corrected for the window's gain and for the
+    peak's position between bins), m."""
+    rms_residual_m: float
+    """RMS of the data minus :attr:`reconstructed`, m."""
+    t_us: np.ndarray
+    """(N,) int64: sample times, µs (a copy of the input)."""
+    reconstructed: np.ndarray
+    """(N,) float64: the fitted model at ``t_us``, m."""
+
+    def evaluate(self, t_us) -> np.ndarray:
+        """The fitted model at times ``t_us`` (µs), m."""
+        tau = (np.asarray(t_us, np.float64) - self.t0_us) * 1e-6
+        return (self.offset + self.drift_m_s * tau
+                + self.amplitude_m * np.sin(2 * np.pi * self.frequency_hz * tau + self.phase))
+
+
+@dataclass(frozen=True, kw_only=True)
+class CameraOffsetModel:
+    """Eq. 5: the camera's lateral offset ``y = a·sin θ_head + b``."""
+
+    a: float
+    """m per unit of ``sin θ_head`` (paper: −0.124)."""
+    b: float
+    """m (paper: −0.010)."""
+    rms_residual_m: float
+    """RMS of the fit's residuals, m."""
+    n: int
+    """Samples used."""
+
+    def __call__(self, head_angle_rad):
+        """The modelled camera offset, m, for head angles in rad."""
+        return self.a * np.sin(np.asarray(head_angle_rad, np.float64)) + self.b
+
+
+def _as_series(t_us, y, where: str):
+    t = np.asarray(t_us)
+    y = np.asarray(y, np.float64)
+    if t.ndim != 1 or y.shape != t.shape:
+        raise EventkitError(f"{where}: t and y must be 1-D of one length, got {t.shape}, "
+                            f"{y.shape}")
+    if t.size < 8:
+        raise EventkitError(f"{where}: need at least 8 samples, got {t.size}")
+    if not np.all(np.isfinite(y)):
+        raise EventkitError(f"{where}: y holds NaN or inf; drop those samples first")
+    t = t.astype(np.int64)
+    if np.any(np.diff(t) <= 0):
+        raise EventkitError(f"{where}: sample times must increase strictly")
+    return t, y
+
+
+def _design(tau, f, drift: bool):
+    cols = [np.ones_like(tau)]
+    if drift:
+        cols.append(tau)
+    w = 2 * np.pi * f * tau
+    cols += [np.sin(w), np.cos(w)]
+    return np.stack(cols, axis=1)
+
+
+def _fit_at(tau, y, f, drift):
+    a = _design(tau, f, drift)
+    coef, *_ = np.linalg.lstsq(a, y, rcond=None)
+    resid = y - a @ coef
+    return coef, float(resid @ resid)
+
+
+def analyse_head_motion(t_us, y, *, detrend: bool = True, min_frequency_hz: float = 0.05,
+                        max_frequency_hz: float | None = None, refine: bool = True,
+                        zero_pad: int = 4) -> HeadMotion:
+    """Dominant frequency and amplitude of a lateral trajectory, with sub-bin accuracy.
+
+    1. Remove the mean (and a linear drift if ``detrend``) by least squares.
+    2. Resample onto a uniform grid if the sampling is not uniform (linear interpolation).
+    3. Hann window, zero-padded FFT (``zero_pad`` times the length); take the largest peak
+       between ``min_frequency_hz`` and ``max_frequency_hz``, interpolate its position with a
+       parabola through the log magnitudes of its neighbours (Gaussian interpolation) and
+       correct the amplitude for the window's coherent gain.
+    4. If ``refine``, a least-squares fit of ``offset + drift·τ + A·sin(2πfτ + φ)`` to the
+       original samples, searching ``f`` within one FFT bin of the FFT's estimate (the
+       amplitude and phase are linear given ``f``).
+
+    Parameters
+    ----------
+    t_us : (N,) int ndarray
+        Sample times, µs, strictly increasing.
+    y : (N,) float ndarray
+        Lateral position, m.
+    detrend : bool
+        Fit and remove a linear drift (the robot may not go perfectly straight).
+    min_frequency_hz, max_frequency_hz : float
+        Band searched for the peak (default: 0.05 Hz to Nyquist).
+    refine : bool
+        Refine by the least-squares sine fit (else the FFT values are reported).
+    zero_pad : int
+        Zero-padding factor of the FFT.
+
+    Returns
+    -------
+    HeadMotion
+
+    Examples
+    --------
+    >>> t = np.arange(0, 30_000_000, 10_000)              # 30 s at 100 Hz
+    >>> y = 0.112 * np.sin(2 * np.pi * 0.319 * t * 1e-6 + 0.3) - 0.01
+    >>> hm = analyse_head_motion(t, y)
+    >>> round(hm.frequency_hz, 6), round(hm.amplitude_m, 6), round(hm.offset, 6)
+    (0.319, 0.112, -0.01)
+    """
+    t, y = _as_series(t_us, y, "headmotion")
+    if zero_pad < 1:
+        raise EventkitError(f"headmotion: zero_pad={zero_pad!r} must be >= 1")
+    t0 = int(t[0])
+    tau = (t - t0) * 1e-6
+    base = np.stack([np.ones_like(tau), tau] if detrend else [np.ones_like(tau)], axis=1)
+    c0, *_ = np.linalg.lstsq(base, y, rcond=None)
+    r = y - base @ c0
+    # uniform grid
+    dt = float(np.median(np.diff(tau)))
+    n = int(round(tau[-1] / dt)) + 1
+    grid = np.arange(n) * dt
+    uniform = n == tau.size and np.allclose(tau, grid, rtol=0, atol=1e-3 * dt)
+    ru = r if uniform else np.interp(grid, tau, r)
+    win = np.hanning(n)
+    nfft = int(2 ** math.ceil(math.log2(n * zero_pad)))
+    spec = np.abs(np.fft.rfft(ru * win, nfft))
+    freqs = np.fft.rfftfreq(nfft, dt)
+    fmax = max_frequency_hz if max_frequency_hz is not None else freqs[-1]
+    band = (freqs >= min_frequency_hz) & (freqs <= fmax)
+    if not band.any():
+        raise EventkitError(
+            f"headmotion: no FFT bin between {min_frequency_hz} and {fmax} Hz "
+            f"(record of {tau[-1]:.3g} s sampled every {dt:.3g} s)"
+        )
+    idx = np.flatnonzero(band)
+    k = int(idx[np.argmax(spec[idx])])
+    delta = 0.0
+    if 0 < k < spec.size - 1 and spec[k - 1] > 0 and spec[k + 1] > 0:
+        lm, l0, lp = np.log(spec[k - 1]), np.log(spec[k]), np.log(spec[k + 1])
+        den = lm - 2 * l0 + lp
+        if den < 0:
+            delta = 0.5 * (lm - lp) / den
+    df = freqs[1] - freqs[0]
+    f_fft = float(freqs[k] + delta * df)
+    # amplitude: the window's response at the interpolated frequency, evaluated exactly
+    ph = np.exp(-2j * np.pi * f_fft * grid)
+    a_fft = float(2 * np.abs((ru * win) @ ph) / win.sum())
+    if not refine:
+        coef, _ = _fit_at(tau, y, f_fft, detrend)
+        f_best = f_fft
+    else:
+        bin_hz = 1.0 / (n * dt)
+        lo, hi = max(f_fft - bin_hz, 1e-9), f_fft + bin_hz
+        res = minimize_scalar(lambda f: _fit_at(tau, y, f, detrend)[1], bounds=(lo, hi),
+                              method="bounded", options={"xatol": 1e-9 * max(f_fft, 1.0)})
+        f_best = float(res.x)
+        coef, _ = _fit_at(tau, y, f_best, detrend)
+    offset = float(coef[0])
+    drift = float(coef[1]) if detrend else 0.0
+    a_s, a_c = float(coef[-2]), float(coef[-1])
+    amp = math.hypot(a_s, a_c)
+    phase = math.atan2(a_c, a_s)
+    a_out = amp if refine else a_fft
+    result_t = t.copy()
+    tau_all = (result_t - t0) * 1e-6
+    recon = offset + drift * tau_all + a_out * np.sin(2 * np.pi * f_best * tau_all + phase)
+    rms = float(np.sqrt(np.mean((y - recon) ** 2)))
+    return HeadMotion(frequency_hz=f_best, amplitude_m=a_out, phase=phase, offset=offset,
+                      drift_m_s=drift, t0_us=t0, frequency_fft_hz=f_fft,
+                      amplitude_fft_m=a_fft, rms_residual_m=rms, t_us=result_t,
+                      reconstructed=recon)
+
+
+def fit_camera_offset_model(head_angle_rad, lateral_m) -> CameraOffsetModel:
+    """Least-squares fit of Eq. 5, ``y = a·sin θ_head + b``.
+
+    Parameters
+    ----------
+    head_angle_rad : (N,) float ndarray
+        Head angle, rad (the angle the controller will be given).
+    lateral_m : (N,) float ndarray
+        The camera's lateral offset, m, + to the right.
+
+    Returns
+    -------
+    CameraOffsetModel
+
+    Examples
+    --------
+    >>> th = np.linspace(-0.5, 0.5, 101)
+    >>> m = fit_camera_offset_model(th, -0.124 * np.sin(th) - 0.010)
+    >>> round(m.a, 9), round(m.b, 9)
+    (-0.124, -0.01)
+    """
+    th = np.asarray(head_angle_rad, np.float64)
+    y = np.asarray(lateral_m, np.float64)
+    if th.ndim != 1 or th.shape != y.shape:
+        raise EventkitError(f"headmotion: angles and offsets must be 1-D of one length, got "
+                            f"{th.shape}, {y.shape}")
+    ok = np.isfinite(th) & np.isfinite(y)
+    s = np.sin(th[ok])
+    if ok.sum() < 2 or np.ptp(s) == 0:
+        raise EventkitError("headmotion: the head angle must vary to fit y = a sin(theta) + b "
+                            f"({int(ok.sum())} finite samples)")
+    a = np.stack([s, np.ones_like(s)], axis=1)
+    coef, *_ = np.linalg.lstsq(a, y[ok], rcond=None)
+    resid = y[ok] - a @ coef
+    return CameraOffsetModel(a=float(coef[0]), b=float(coef[1]),
+                             rms_residual_m=float(np.sqrt(np.mean(resid ** 2))), n=int(ok.sum()))

@@ -1,0 +1,167 @@
+"""Depth from the pole's width: Eq. 4 by hand, the robust fit, the stage contract."""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import numpy as np
+import pytest
+
+from eventkit.depth import (
+    DEPTH_DTYPE,
+    DepthConfig,
+    DepthEstimator,
+    paper_distance,
+    robust_distance,
+)
+from eventkit.errors import ConfigError, EventkitError, NonMonotonicTimestampsError
+from eventkit.pole import POLE_DTYPE
+
+F_PX = 64 / math.tan(math.radians(32.5))  # 100.45 px (DVS128, 65° field of view)
+POLE_M = 0.1                              # pole diameter W
+V = 0.04                                  # m/s
+
+
+def poles(t_us, width) -> np.ndarray:
+    out = np.zeros(len(t_us), POLE_DTYPE)
+    out["t"] = t_us
+    out["width"] = width
+    out["offset"] = 64
+    out["theta"] = 90
+    return out
+
+
+def approach(sigma=0.0, rounded=False, seed=0):
+    """Constant-speed approach 2.5 m -> 0.5 m (50 s at 0.04 m/s), one pole per 50 ms slot."""
+    t = np.arange(0, 50_000_000, 50_000)
+    d = 2.5 - V * t * 1e-6
+    w = F_PX * POLE_M / d + sigma * np.random.default_rng(seed).standard_normal(t.size)
+    if rounded:
+        w = np.round(w)
+    return t, d, w
+
+
+def test_eq4_hand_computed():
+    # widths 4 -> 5 px over 5 s at 0.04 m/s: moved 0.2 m; d = 0.2 * 4 / (5 - 4) = 0.8 m
+    assert paper_distance(5_000_000, 5.0, 0, 4.0, V) == pytest.approx(0.8)
+    # pinhole: at 2 m w = 100.45*0.1/2 = 5.0226, at 1.9 m (2.5 s later) 5.2869:
+    # d = 0.1 * 5.0226 / 0.2643 = 1.9 m exactly, as Eq. 4 is exact for the pinhole model
+    w1, w2 = F_PX * POLE_M / 2.0, F_PX * POLE_M / 1.9
+    assert paper_distance(2_500_000, w2, 0, w1, V) == pytest.approx(1.9, rel=1e-12)
+
+
+def test_eq4_is_nan_never_inf_when_width_does_not_grow():
+    d = paper_distance(np.array([1, 1, 1]), np.array([4.0, 3.0, 5.0]), np.array([0, 0, 0]),
+                       np.array([4.0, 4.0, 4.0]), V)
+    assert np.isnan(d[:2]).all() and np.isfinite(d[2])
+
+
+def test_stage_uses_the_detection_ten_back():
+    # detections every 0.5 s, width 4 + 0.1 i: for i = 10: Δt = 5 s, Δw = 1, w_{i-10} = 4
+    # -> 0.8 m; for i = 11: w_1 = 4.1, Δw = 1 -> 0.04*5*4.1 = 0.82 m
+    out = DepthEstimator().process(poles(np.arange(12) * 500_000, 4 + 0.1 * np.arange(12)))
+    assert out.dtype == DEPTH_DTYPE
+    assert np.isnan(out["distance"][:10]).all()
+    np.testing.assert_allclose(out["distance"][10:], [0.8, 0.82])
+
+
+def test_robust_is_exact_on_noise_free_pinhole_widths():
+    t, d, w = approach()
+    assert robust_distance(t[:200], w[:200], V) == pytest.approx(d[199], rel=1e-9)
+    out = DepthEstimator().process(poles(t, w))
+    ok = np.isfinite(out["distance_robust"])
+    assert ok[200:].all()
+    # through the stage the widths are POLE_DTYPE float32 (relative rounding 6e-8, amplified
+    # by the slope): agreement to 1e-4 instead of 1e-9
+    np.testing.assert_allclose(out["distance_robust"][ok], d[ok], rtol=1e-4)
+    np.testing.assert_allclose(out["distance"][10:], d[10:], rtol=1e-3)
+
+
+def test_robust_rejects_a_shrinking_width():
+    t = np.arange(0, 5_000_000, 50_000)
+    assert math.isnan(robust_distance(t, np.linspace(6, 5, t.size), V))
+
+
+@pytest.mark.parametrize(("sigma", "rounded", "factor"), [(0.3, False, 10), (0.0, True, 5),
+                                                          (0.3, True, 5)])
+def test_robust_is_clearly_more_accurate(sigma, rounded, factor):
+    """Median absolute error over the approach (each estimator where it is defined).
+
+    Measured (seed 0, default config), Eq. 4 vs robust: σ 0.3 px: 0.98 m vs 0.035 m (×28);
+    integer widths: 0.64 m vs 0.090 m (×7.1); σ 0.3 px then rounded: 1.07 m vs 0.085 m
+    (×12.5). Over seeds 0-2 the factor is 16-28, 7.1, 11-22.
+    """
+    t, d, w = approach(sigma, rounded)
+    out = DepthEstimator().process(poles(t, w))
+    err_p = np.abs(out["distance"] - d)
+    err_r = np.abs(out["distance_robust"] - d)
+    med_p, med_r = np.nanmedian(err_p), np.nanmedian(err_r)
+    assert med_p > factor * med_r
+    # the robust estimate recovers the distance: within 3 % near the pole (d < 1 m, widths
+    # 10-20 px), within 8 % over the whole approach (far away the width hardly changes)
+    near = d < 1.0
+    assert np.nanmedian(err_r[near] / d[near]) < 0.03
+    assert np.nanmedian(err_r / d) < 0.08
+    assert np.isfinite(out["distance_robust"]).mean() > 0.8
+    assert not np.isinf(out["distance"]).any() and not np.isinf(out["distance_robust"]).any()
+
+
+def test_both_recover_the_distance_with_little_noise():
+    # σ = 0.02 px: Eq. 4 is within 5 % near the pole (measured 4.9 %), robust within 0.1 %
+    t, d, w = approach(0.02)
+    out = DepthEstimator().process(poles(t, w))
+    near = d < 1.0
+    assert np.nanmedian(np.abs(out["distance"] - d)[near] / d[near]) < 0.06
+    assert np.nanmedian(np.abs(out["distance_robust"] - d)[near] / d[near]) < 0.001
+
+
+def test_robust_survives_outliers():
+    # 5 % of the widths are wrong pairings (width 2): the fit drops them
+    t, d, w = approach(0.1, seed=1)
+    bad = np.random.default_rng(2).random(t.size) < 0.05
+    w = np.where(bad, 2.0, w)
+    out = DepthEstimator().process(poles(t, w))
+    near = d < 1.5
+    assert np.nanmedian(np.abs(out["distance_robust"][near] - d[near]) / d[near]) < 0.03
+
+
+def test_chunking_input_untouched_no_shared_memory_pickles():
+    t, d, w = approach(0.3)
+    p = poles(t, w)
+    before = p.copy()
+    whole = DepthEstimator().process(p)
+    np.testing.assert_array_equal(p, before)
+    rng = np.random.default_rng(0)
+    est = DepthEstimator()
+    cuts = np.sort(rng.integers(0, p.size, 15))
+    parts = [est.process(p[a:b]) for a, b in zip(np.r_[0, cuts], np.r_[cuts, p.size],
+                                                 strict=True)]
+    parts.append(est.finish())
+    assert np.concatenate(parts).tobytes() == whole.tobytes()
+    est = DepthEstimator()
+    first = est.process(p[:300])
+    assert not np.shares_memory(first, p)
+    clone = pickle.loads(pickle.dumps(est))
+    assert est.process(p[300:]).tobytes() == clone.process(p[300:]).tobytes()
+    est.reset()
+    assert est.process(p).tobytes() == whole.tobytes()
+
+
+def test_rejects_bad_input():
+    est = DepthEstimator()
+    est.process(poles([100], [4.0]))
+    with pytest.raises(NonMonotonicTimestampsError):
+        est.process(poles([50], [4.0]))
+    with pytest.raises(EventkitError, match="width"):
+        est.process(np.zeros(2, [("t", "<i8")]))
+
+
+@pytest.mark.parametrize(("kw", "name"), [
+    (dict(speed_m_s=0), "speed_m_s"), (dict(spacing=0), "spacing"),
+    (dict(window_s=-1), "window_s"), (dict(min_points=2), "min_points"),
+    (dict(min_span_s=20), "min_span_s"), (dict(outlier_px=0), "outlier_px"),
+])
+def test_config_validation(kw, name):
+    with pytest.raises(ConfigError, match=name):
+        DepthConfig(**kw)
