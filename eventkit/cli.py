@@ -126,7 +126,7 @@ def _add_replay(sub) -> None:
                        description="Replay recordings (or any importable file) through the "
                        "perception stages and write <name>.replay.h5.")
     p.add_argument("files", nargs="+", metavar="FILE", help="recordings or importable files")
-    p.add_argument("--stage", default="pole", choices=("snn", "pole"),
+    p.add_argument("--stage", default="pole", choices=("snn", "pole", "depth", "control"),
                    help="last stage to run; earlier stages run too (default: pole)")
     p.add_argument("--out", help="output .h5 (one input) or folder for <name>.replay.h5 "
                    "(default: beside each input)")

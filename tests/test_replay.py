@@ -49,7 +49,7 @@ def test_pole_stage_writes_snn_and_pole_groups_equal_to_the_library(approach, tm
     with h5py.File(result.output) as h5:
         config = json.loads(h5.attrs["config"])
         assert h5.attrs["complete"] and config["snn"]["threshold"] == 40.0
-        assert config["pole"]["slot_ms"] == 50.0 and config["replay"]["detector"] == "snn"
+        assert config["pole"]["slot_ms"] == 50.0 and config["perception"]["detector"] == "snn"
 
 
 def test_snn_stage_writes_only_snn(approach, tmp_path):
@@ -118,3 +118,18 @@ def test_existing_output_is_refused_through_the_cli(approach, tmp_path, capsys):
     assert err.startswith("eventkit: error:") and "--force" in err and len(err.splitlines()) == 1
     with pytest.raises(OutputExistsError):
         replay_file(path, stage="snn", out=out)
+
+
+def test_control_stage_writes_every_group_and_does_not_depend_on_the_window(approach, tmp_path):
+    path, _ = approach
+    a = replay_file(path, stage="control", out=tmp_path / "a.h5").output
+    b = replay_file(path, stage="control", out=tmp_path / "b.h5",
+                    sets=["replay.window_ms=7"]).output
+    with h5py.File(a) as h5:
+        assert set(h5) == {"snn", "pole", "depth", "control"}
+        # the synthetic pole's width grows 4 -> 20 px over 10 s; in 2 s robust depth appears
+        assert len(h5["depth/t"]) == len(h5["pole/t"]) > 0
+    for group in ("snn", "pole", "depth", "control"):
+        ga, gb = read_group(a, group), read_group(b, group)
+        for key in ga:
+            np.testing.assert_array_equal(ga[key], gb[key])
