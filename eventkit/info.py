@@ -32,6 +32,8 @@ def recording_info(path: str | os.PathLike) -> dict[str, Any]:
         info |= {"complete": rec.complete, "schema": rec.meta.schema,
                  "source": rec.meta.source, "groups": rec.groups(),
                  "created_by": rec.meta.created_by}
+        if "import" in rec.config:  # what the importer learned, e.g. skipped APS/IMU records
+            info["extra"] = rec.config["import"]
     return info
 
 

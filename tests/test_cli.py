@@ -180,3 +180,14 @@ def test_pickled_npy_is_refused_without_running_code(tmp_path, capsys):
 def test_missing_input_file(tmp_path, capsys):
     status, _, err = run_cli(capsys, "info", tmp_path / "nope.h5")
     assert_one_line_error(status, err, "nope.h5")
+
+
+def test_info_of_a_converted_davis_file_counts_the_skipped_records(tmp_path, capsys,
+                                                                   shared_data):
+    out = tmp_path / "davis.h5"
+    assert run_cli(capsys, "convert", shared_data / "davis240_translating_boxes.aedat", out)[0] == 0
+    info = json.loads(run_cli(capsys, "info", out, "--json")[1])
+    # data README: 196,608 records, 162,771 DVS events; the rest are IMU samples
+    assert info["events"] == 162_771 and (info["width"], info["height"]) == (240, 180)
+    skipped = info["extra"]["skipped_records"]
+    assert info["events"] + sum(skipped.values()) == 196_608
