@@ -29,6 +29,10 @@ def run_benchmarks(which: str, *, n_events: int | None = None) -> list[dict]:
         from eventkit.benchmarks import snn
 
         rows += snn.run(n_events or 2_000_000)
+    if which in ("dvs", "all"):
+        from recorders import dvs  # no MuJoCo: the emulator works on any frames
+
+        rows += dvs.bench()
     for row in rows:
         row["machine"] = machine()
     return rows
