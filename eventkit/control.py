@@ -69,6 +69,18 @@ class ControlConfig:
     """When the distance is NaN, reuse the last valid one if at most this old, s (ours; at
     0.04 m/s the robot closes 4 cm in 1 s, under 10 % of the nearest range); otherwise no
     decision is emitted. 0 disables the fallback."""
+    min_distance_m: float = 0.3
+    """Distances below this are clipped to it, m (ours: at long range both estimators
+    return a few centimetres from width noise (docs/algorithms.md), which would shrink the
+    pole offset under the camera offset and let the head's swing steer)."""
+    max_distance_m: float = 5.0
+    """Distances above this are clipped to it, m (ours; beyond it the pole is 2 px wide)."""
+    default_distance_m: float = 1.5
+    """Distance used when none is valid (NaN and not held), m, so that every detection
+    steers by its bearing (ours; 0 emits no decision, as the paper before its 10th
+    detection). Measured in paper case 1: without it the depth was NaN for seconds, the last
+    command (+1) stayed in force while the pole drifted out of view, and the robot turned
+    away for good."""
 
     def __post_init__(self) -> None:
         if isinstance(self.deadband_m, bool) or not (
@@ -90,6 +102,13 @@ class ControlConfig:
         if isinstance(self.hold_s, bool) or not (isinstance(self.hold_s, int | float)
                                                  and self.hold_s >= 0):
             raise ConfigError(f"control.hold_s={self.hold_s!r}: must be >= 0, s")
+        if not (0 < self.min_distance_m <= self.max_distance_m):
+            raise ConfigError(
+                f"control.min_distance_m={self.min_distance_m!r}, max_distance_m="
+                f"{self.max_distance_m!r}: need 0 < min <= max, m")
+        if not (self.default_distance_m >= 0 and math.isfinite(self.default_distance_m)):
+            raise ConfigError(
+                f"control.default_distance_m={self.default_distance_m!r}: must be >= 0, m")
 
 
 def pole_offset_m(offset_px, distance_m, *, fov_deg: float = 65.0, width: int = 128):
@@ -266,8 +285,9 @@ class Controller:
             elif st.depth_t is not None and t - st.depth_t <= hold_us:
                 dist[i] = st.depth_m
             else:
-                dist[i] = math.nan
+                dist[i] = cfg.default_distance_m or math.nan
             st.last_t = t
+        dist = np.clip(dist, cfg.min_distance_m, cfg.max_distance_m)  # NaN stays NaN
         offset, command = decide(inputs["offset_px"], dist, inputs["head_angle"], cfg)
         ok = np.isfinite(offset)
         out = np.empty(int(ok.sum()), CONTROL_DTYPE)

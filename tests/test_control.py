@@ -75,19 +75,32 @@ def test_camera_offset_eq5():
 def test_nan_depth_is_held_then_no_decision():
     inp = rows([0, 500_000, 1_000_000, 1_600_000, 2_000_000], 96.0,
                [2.0, np.nan, np.nan, np.nan, 1.0])
-    out = Controller(NO_CAMERA).process(inp)
+    no_default = ControlConfig(model_a=0, model_b=0, default_distance_m=0)
+    out = Controller(no_default).process(inp)
     assert out.dtype == CONTROL_DTYPE
     # 0.5 s and 1.0 s after the last valid depth: held; 1.6 s: no row
     assert out["t"].tolist() == [0, 500_000, 1_000_000, 2_000_000]
     np.testing.assert_allclose(out["offset"], [2 * 32 * TAN / 64] * 3 + [32 * TAN / 64])
     assert out["command"].tolist() == [1, 1, 1, 1]
-    no_hold = Controller(ControlConfig(hold_s=0, model_a=0, model_b=0)).process(inp)
+    no_hold = Controller(ControlConfig(hold_s=0, model_a=0, model_b=0,
+                                       default_distance_m=0)).process(inp)
     assert no_hold["t"].tolist() == [0, 2_000_000]
+    # with the default distance (1.5 m) the 1.6 s row steers by its bearing alone
+    out = Controller(NO_CAMERA).process(inp)
+    assert out["t"].tolist() == [0, 500_000, 1_000_000, 1_600_000, 2_000_000]
+    assert out["offset"][3] == pytest.approx(1.5 * 32 * TAN / 64)
+
+
+def test_implausible_distances_are_clipped():
+    # 0.02 m (width noise at long range) is clipped to 0.3 m, 40 m to 5 m
+    out = Controller(NO_CAMERA).process(rows([0, 1], 96.0, [0.02, 40.0]))
+    np.testing.assert_allclose(out["offset"], [0.3 * 32 * TAN / 64, 5.0 * 32 * TAN / 64])
 
 
 def test_paper_depth_field():
     inp = rows([0], 96.0, np.nan, d_paper=2.0)
-    assert Controller(NO_CAMERA).process(inp).size == 0
+    assert Controller(ControlConfig(model_a=0, model_b=0,
+                                    default_distance_m=0)).process(inp).size == 0
     out = Controller(ControlConfig(depth="paper", model_a=0, model_b=0)).process(inp)
     assert out["command"].tolist() == [1]
 
