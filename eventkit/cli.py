@@ -95,6 +95,41 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _add_record(sub) -> None:
+    p = sub.add_parser("record", help="record a closed-loop snake run in MuJoCo",
+                       description="Simulate the snake crawling toward a pole, seeing only "
+                       "through an emulated DVS and steering by the online perception chain; "
+                       "write everything into a schema-1 recording.")
+    p.add_argument("--scene", default="paper-case2",
+                   help="paper-case1, paper-case2 or random (default paper-case2)")
+    p.add_argument("--duration", type=float, default=120.0, help="time limit, simulated s")
+    p.add_argument("--out", required=True, help="output .h5 file")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dvs", default="clean", choices=("clean", "realistic"))
+    p.add_argument("--renderer", default="auto", choices=("auto", "egl", "raycast"))
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter, e.g. sim.head_stabilisation=gyro")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output")
+    p.set_defaults(func=_cmd_record)
+
+
+def _cmd_record(args) -> int:
+    from eventkit.h5out import check_output_path
+
+    check_output_path(args.out, force=args.force)  # before minutes of simulation
+    from recorders.loop import RecordConfig, record
+
+    config = RecordConfig(scene=args.scene, duration_s=args.duration, seed=args.seed,
+                          dvs=args.dvs, renderer=args.renderer)
+    result = record(config, args.out, sets=args.sets, force=args.force)
+    t = result.timers
+    print(f"real-time factor {result.t_s / result.wall_s:.2f} (physics {t['physics']:.1f} s, "
+          f"render {t['render']:.1f} s, emulate {t['emulate']:.1f} s, "
+          f"perception {t['perception']:.1f} s, io {t['io']:.1f} s)")
+    print(result.summary())
+    return 130 if result.reason == "interrupted" else 0
+
+
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="measure throughput (see docs/performance.md)")
     p.add_argument("which", choices=("io", "snn", "dvs", "all"))
@@ -161,7 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"eventkit {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for add in (_add_convert, _add_info, _add_replay, _add_bench):
+    for add in (_add_convert, _add_info, _add_replay, _add_record, _add_bench):
         add(sub)
     return parser
 

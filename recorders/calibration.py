@@ -1,0 +1,104 @@
+"""Head-motion calibration: a straight crawl, its FFT analysis and the Eq. 5 model fit.
+
+The controller needs the camera's lateral offset from the head angle (Eq. 5,
+``y = a·sin θ + b``). Like the paper, we get it from a straight run: the head's lateral
+trajectory (camera position across the mean path) is analysed by FFT (frequency, amplitude)
+and ``(a, b)`` is fitted by least squares. The result is cached on disk, keyed by the gait
+and model configuration, and stored in every recording that uses it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from eventkit.headmotion import analyse_head_motion, fit_camera_offset_model
+from recorders.headangle import HeadAngle
+from recorders.physics import SimConfig, SnakeSim
+
+CACHE_ENV = "EVENTKIT_CACHE"
+"""Environment variable naming the cache folder (default ``~/.cache/eventkit``)."""
+
+
+def cache_dir() -> Path:
+    """Folder of cached calibrations."""
+    return Path(os.environ.get(CACHE_ENV, Path.home() / ".cache" / "eventkit"))
+
+
+def lateral_offsets(t_us: np.ndarray, camera_xy: np.ndarray) -> np.ndarray:
+    """Signed distance of the camera from its mean straight path, m (+ = right of heading).
+
+    The mean path is the least-squares line through the positions, oriented along the
+    direction of travel.
+    """
+    xy = camera_xy - camera_xy.mean(axis=0)
+    direction = camera_xy[-1] - camera_xy[0]
+    direction /= np.linalg.norm(direction)
+    right = np.array([direction[1], -direction[0]])
+    lateral = xy @ right
+    # remove the part explained by a straight line in time (a slightly oblique path)
+    tt = (t_us - t_us.mean()) * 1e-6
+    slope = np.dot(tt, lateral) / np.dot(tt, tt)
+    return lateral - slope * tt
+
+
+def _key(config: SimConfig, duration_s: float, settle_s: float) -> str:
+    text = json.dumps({"sim": dataclasses.asdict(config), "duration_s": duration_s,
+                       "settle_s": settle_s, "version": 1}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def run_calibration(config: SimConfig, *, duration_s: float = 40.0,
+                    settle_s: float = 10.0) -> dict[str, Any]:
+    """Crawl straight on a bare floor and fit the head-motion model (no cache)."""
+    sim = SnakeSim(None, config)
+    head = HeadAngle()
+    dt = config.control_dt
+    n_settle = int(round(settle_s / dt))
+    ts, xy, angle = [], [], []
+    for i in range(int(round((settle_s + duration_s) / dt))):
+        tick = sim.step(0)
+        theta = head.update(tick.head_yaw, dt)
+        if i >= n_settle:
+            ts.append(tick.t_us)
+            xy.append(tick.camera_pos[:2])
+            angle.append(theta)
+    t = np.asarray(ts, np.int64)
+    lateral = lateral_offsets(t, np.asarray(xy))
+    motion = analyse_head_motion(t, lateral)
+    model = fit_camera_offset_model(np.asarray(angle), lateral)
+    xy = np.asarray(xy)
+    speed = float(np.linalg.norm(xy[-1] - xy[0]) / ((t[-1] - t[0]) * 1e-6))
+    return {"frequency_hz": float(motion.frequency_hz), "amplitude_m": float(motion.amplitude_m),
+            "model_a": float(model.a), "model_b": float(model.b),
+            "model_rms_m": float(model.rms_residual_m), "speed_m_s": speed,
+            "duration_s": duration_s, "settle_s": settle_s,
+            "t": t[::10].tolist(), "lateral": lateral[::10].tolist(),
+            "reconstructed": np.asarray(motion.reconstructed)[::10].tolist()}
+
+
+def calibrate(config: SimConfig, *, duration_s: float = 40.0, settle_s: float = 10.0,
+              use_cache: bool = True) -> dict[str, Any]:
+    """The calibration for ``config``, from the cache when it has one."""
+    path = cache_dir() / f"calibration-{_key(config, duration_s, settle_s)}.json"
+    if use_cache and path.exists():
+        try:
+            return json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            pass  # a damaged cache entry is recomputed
+    result = run_calibration(config, duration_s=duration_s, settle_s=settle_s)
+    if use_cache:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".partial")
+            tmp.write_text(json.dumps(result))
+            os.replace(tmp, path)
+        except OSError:
+            pass  # no writable cache: the calibration is simply recomputed next time
+    return result

@@ -1,0 +1,168 @@
+"""Rendering from the DVS camera: OpenGL (EGL) and the ray caster agree, the pole is where the
+ground truth says, and ``make_renderer`` falls back or fails with a useful message."""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from eventkit.errors import EventkitError  # noqa: E402
+from recorders import render as render_mod  # noqa: E402
+from recorders.physics import SnakeSim  # noqa: E402
+from recorders.render import (  # noqa: E402
+    RayCastRenderer,
+    Renderer,
+    RendererUnavailableError,
+    make_renderer,
+)
+from recorders.scenes import make_scene  # noqa: E402
+
+ROW = 40  # an image row above the horizon, where the pole stands against the far wall
+
+
+@pytest.fixture(scope="module")
+def case2():
+    return SnakeSim(make_scene("paper-case2"))
+
+
+@pytest.fixture(scope="module")
+def egl(case2):
+    try:
+        r = Renderer(case2.model)
+    except RendererUnavailableError as e:  # a machine without EGL: the ray caster still runs
+        pytest.skip(str(e))
+    yield r
+    r.close()
+
+
+def dark_run(row: np.ndarray, threshold: float = 0.25) -> tuple[int, int]:
+    cols = np.flatnonzero(row < threshold)
+    assert cols.size and np.all(np.diff(cols) == 1), cols  # one contiguous dark run
+    return int(cols[0]), int(cols[-1]) + 1  # its edges, px from the left
+
+
+def test_egl_frame_shows_the_pole_right_of_centre(case2, egl):
+    frame = egl.render(case2.physics.data)
+    assert frame.shape == (128, 128) and frame.dtype == np.float32
+    assert 0.0 <= frame.min() and frame.max() <= 1.0
+    left, right = dark_run(frame[ROW])
+    gt = case2.ground_truth  # 86.1 … 90.3 px at the start
+    assert (left + right) / 2 > 64 + 20  # right of centre
+    assert abs((left + right) / 2 - gt.offset_px) < 1.0
+    assert abs((right - left) - gt.width_px) <= 1.0
+    background = np.median(frame[ROW])
+    assert frame[ROW, left:right].max() < background / 2  # the pole is darker than the wall
+
+
+def test_raycast_agrees_with_egl(case2, egl):
+    ray = RayCastRenderer(case2.model)
+    a, b = egl.render(case2.physics.data), ray.render(case2.physics.data)
+    assert dark_run(a[ROW]) == dark_run(b[ROW])
+    assert np.abs(a - b).mean() < 0.01
+    assert np.median(np.abs(a - b)) < 0.005
+
+
+def test_raycast_agrees_on_a_checker_floor_while_moving():
+    sim = SnakeSim(make_scene("paper-case2", floor="checker"))
+    for _ in range(1500):  # 3 s: the head has turned and rolled
+        sim.step(0)
+    ray = RayCastRenderer(sim.model)
+    b = ray.render(sim.physics.data)
+    gt = sim.ground_truth
+    left, right = dark_run(b[ROW])
+    assert abs((left + right) / 2 - gt.offset_px) < 1.0
+    try:
+        egl = Renderer(sim.model)
+    except RendererUnavailableError:
+        return
+    a = egl.render(sim.physics.data)
+    egl.close()
+    # the floor's tiles line up (box filter vs mipmaps: differences only at edges, far off)
+    assert np.abs(a - b).mean() < 0.02
+    assert (np.abs(a - b) > 0.2).mean() < 0.02
+
+
+def test_raycast_is_deterministic_and_nearest_mode(case2):
+    ray = RayCastRenderer(case2.model)
+    assert np.array_equal(ray.render(case2.physics.data), ray.render(case2.physics.data))
+    near = RayCastRenderer(case2.model, texture_filter="nearest").render(case2.physics.data)
+    assert np.abs(near - ray.render(case2.physics.data)).mean() < 0.01
+    with pytest.raises(EventkitError):
+        RayCastRenderer(case2.model, texture_filter="cubic")
+
+
+def test_make_renderer_kinds(case2, egl):
+    assert isinstance(make_renderer(case2.model, "raycast"), RayCastRenderer)
+    r = make_renderer(case2.model, "auto")
+    assert isinstance(r, Renderer)
+    r.close()
+    with pytest.raises(EventkitError):
+        make_renderer(case2.model, "vulkan")
+
+
+def test_auto_falls_back_when_gl_fails(case2, monkeypatch):
+    def broken(*args, **kwargs):
+        raise mujoco.FatalError("gladLoadGL error")
+
+    monkeypatch.setattr(render_mod.mujoco, "Renderer", broken)
+    with pytest.warns(RuntimeWarning, match="ray-cast"):
+        r = make_renderer(case2.model, "auto")
+    assert isinstance(r, RayCastRenderer)
+    with pytest.raises(RendererUnavailableError) as info:
+        make_renderer(case2.model, "egl")
+    msg = str(info.value)
+    assert "libegl1" in msg and "libgl1-mesa-dri" in msg and "\n" not in msg
+    assert isinstance(info.value, ValueError)  # catchable as a built-in
+
+
+def test_auto_fails_with_the_packages_when_both_fail(case2, monkeypatch):
+    def broken(*args, **kwargs):
+        raise ImportError("libEGL.so.1: cannot open shared object file")
+
+    def no_rays(*args, **kwargs):
+        raise RuntimeError("no rays either")
+
+    monkeypatch.setattr(render_mod.mujoco, "Renderer", broken)
+    monkeypatch.setattr(render_mod, "RayCastRenderer", no_rays)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        with pytest.raises(RendererUnavailableError, match="libegl1 and libgl1-mesa-dri"):
+            make_renderer(case2.model, "auto")
+
+
+def test_broken_gl_backend_at_import_falls_back():
+    """A GL backend whose libraries are missing makes ``import mujoco`` itself fail; the
+    recorders survive it and ray cast (run in a fresh interpreter)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import warnings; warnings.simplefilter('ignore')\n"
+        "from recorders.physics import SnakeSim\n"
+        "from recorders.scenes import make_scene\n"
+        "from recorders.render import make_renderer, RendererUnavailableError\n"
+        "sim = SnakeSim(make_scene('paper-case2'))\n"
+        "r = make_renderer(sim.model, 'auto')\n"
+        "f = r.render(sim.physics.data)\n"
+        "print(type(r).__name__, int(f[40].argmin()))\n"
+        "try:\n"
+        "    make_renderer(sim.model, 'egl'); print('egl ok')\n"
+        "except RendererUnavailableError as e:\n"
+        "    print(e)\n"
+    )
+    env = {**os.environ, "MUJOCO_GL": "osmesa"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    first, second = out.stdout.splitlines()[:2]
+    kind, col = first.split()
+    assert kind in ("RayCastRenderer", "Renderer")  # Renderer only where OSMesa exists
+    assert 85 <= int(col) <= 90  # the pole, right of centre
+    if kind == "RayCastRenderer":
+        assert "libegl1" in second and "libgl1-mesa-dri" in second and "osmesa" in second
