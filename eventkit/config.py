@@ -84,6 +84,26 @@ def apply_overrides(configs: Mapping[str, Any], items: Iterable[str]) -> dict[st
     return out
 
 
+def from_jsonable(defaults: Mapping[str, Any], stored: Mapping[str, Any]) -> dict[str, Any]:
+    """Rebuild configs from a stored ``config`` JSON, section by section, over ``defaults``.
+
+    Sections and fields the defaults do not know are ignored (a file written by another
+    version); fields the file does not have keep their defaults.
+    """
+    out = dict(defaults)
+    for section, config in defaults.items():
+        values = stored.get(section)
+        if not isinstance(values, Mapping) or not dataclasses.is_dataclass(config):
+            continue
+        known = {f.name for f in dataclasses.fields(config)}
+        try:
+            out[section] = dataclasses.replace(
+                config, **{k: v for k, v in values.items() if k in known})
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"stored configuration of {section!r} is invalid: {e}") from e
+    return out
+
+
 def to_jsonable(configs: Mapping[str, Any]) -> dict[str, Any]:
     """Turn ``{section: dataclass}`` into plain dicts, for the ``config`` attribute."""
     return {k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v

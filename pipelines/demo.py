@@ -1,10 +1,10 @@
 """The main job of ``make demo``: make data, replay it, measure the result.
 
-Until the MuJoCo recorder exists, the demo generates a DVS128 recording of a pole that
-swings sideways (as the snake's head swings) while its width grows (as the robot
-approaches), replays it through the spiking Hough network and the pole detector, and scores
-the detections against the generator's ground truth. If the real recordings of
-``../shared/data`` are present, the pen recording goes through the same pipeline.
+First a quick synthetic DVS128 stream of a pole that swings sideways while its width grows
+is replayed and scored against the generator's ground truth, and the real pen recording of
+``../shared/data`` (when present) goes through the same pipeline. Then the main job: the
+closed-loop recorder drives the snake in the paper's case 2 until it reaches the pole, and
+the recording is replayed through the whole perception chain.
 """
 
 from __future__ import annotations
@@ -101,10 +101,27 @@ def pen_demo(out: Path) -> None:
           f"({result.duration_s / result.seconds:.1f}x real time) -> {result.output}")
 
 
+def record_demo(out: Path, scene: str) -> None:
+    from recorders.loop import RecordConfig, record
+
+    path = out / f"{scene}.h5"
+    print(f"recording {scene} (closed loop, about a minute of simulated time) ...")
+    result = record(RecordConfig(scene=scene, duration_s=120.0), path, force=True)
+    replayed = replay_file(path, stage="control", out=out, force=True)
+    print(f"replayed {path.name}: {replayed.rows} -> {replayed.output}")
+    t = result.timers
+    print(f"real-time factor {result.t_s / result.wall_s:.2f} (physics {t['physics']:.1f} s, "
+          f"render {t['render']:.1f} s, emulate {t['emulate']:.1f} s, "
+          f"perception {t['perception']:.1f} s)")
+    print(result.summary())
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m pipelines.demo")
     parser.add_argument("--out", default="demo-out", help="folder for the demo's files")
     parser.add_argument("--duration", type=float, default=10.0, help="synthetic seconds")
+    parser.add_argument("--scene", default="paper-case2", help="scene of the closed-loop run")
+    parser.add_argument("--no-record", action="store_true", help="skip the closed-loop run")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -114,6 +131,8 @@ def main(argv=None) -> int:
         pen_demo(out)
     else:
         print(f"(skipping the real pen recording: {PEN} not found)")
+    if not args.no_record:
+        record_demo(out, args.scene)
     return 0
 
 

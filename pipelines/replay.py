@@ -17,7 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from eventkit._version import __version__
-from eventkit.config import apply_overrides, dumps
+from eventkit.config import apply_overrides, dumps, from_jsonable
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.h5out import H5Output
 from eventkit.importers import detect_format, open_source
@@ -61,10 +61,16 @@ class EventInput:
                  height: int | None = None):
         self.path = Path(path)
         self.format = detect_format(self.path)
+        self.stored_config: dict = {}
+        self._head = (np.empty(0, np.int64), np.empty(0, np.float64))
         if self.format == "eventkit":
             self._rec = Recording(self.path)
             self.width, self.height = self._rec.width, self._rec.height
             self.n_events: int | None = len(self._rec)
+            self.stored_config = dict(self._rec.config)
+            h5 = self._rec.h5
+            if "robot/t" in h5 and "robot/head_angle" in h5:  # what the robot measured
+                self._head = (h5["robot/t"][()], h5["robot/head_angle"][()])
         else:
             self._rec = None
             self._src = open_source(self.path, self.format, width=width, height=height)
@@ -86,14 +92,23 @@ class EventInput:
             chunk["t"] -= t_offset
             yield chunk, int(chunk["t"][-1])
 
+    def head_samples(self, t0: int, t1: int) -> tuple[np.ndarray, np.ndarray]:
+        """Head-angle samples with ``t0 <= t <= t1`` and the one before (none for imports)."""
+        t, angle = self._head
+        a = max(int(np.searchsorted(t, t0, side="left")) - 1, 0)
+        b = int(np.searchsorted(t, t1, side="right"))
+        return t[a:b], angle[a:b]
+
     def close(self) -> None:
         if self._rec is not None:
             self._rec.close()
 
 
 def resolve_configs(width: int, height: int, sets: Sequence[str] = (), *, stage: str = "pole",
-                    slot_ms: float | None = None, detector: str | None = None) -> dict:
-    """Defaults, then ``--stage``/``--slot-ms``/``--detector``, then ``--set`` (last wins)."""
+                    slot_ms: float | None = None, detector: str | None = None,
+                    stored: dict | None = None) -> dict:
+    """Defaults, then the recording's own stored configuration (so a replay computes what
+    the online loop did), then ``--stage``/``--slot-ms``/``--detector``, then ``--set``."""
     if stage not in STAGES:
         raise EventkitError(f"--stage {stage}: choose one of {', '.join(STAGES)}")
     early = [f"perception.last_stage={stage}"]
@@ -102,6 +117,7 @@ def resolve_configs(width: int, height: int, sets: Sequence[str] = (), *, stage:
     if detector is not None:
         early.append(f"perception.detector={detector}")
     configs = default_configs(width, height) | {"replay": ReplayConfig()}
+    configs = from_jsonable(configs, stored or {})
     return apply_overrides(configs, [*early, *sets])
 
 
@@ -151,7 +167,8 @@ def replay_file(path: str | os.PathLike, *, stage: str = "pole",
     source = EventInput(path, width=width, height=height)
     try:
         configs = resolve_configs(source.width, source.height, sets, stage=stage,
-                                  slot_ms=slot_ms, detector=detector)
+                                  slot_ms=slot_ms, detector=detector,
+                                  stored=source.stored_config)
         chain = Perception(configs, width=source.width, height=source.height)
         target = output_path(source.path, out, many=many)
         result = _replay(source, chain, configs, stage, target, force, progress)
@@ -176,12 +193,17 @@ def _replay(source: EventInput, chain: Perception, configs, stage, target, force
         window_us = int(round(configs["replay"].window_ms * 1000))
         with tqdm(total=source.n_events, desc=f"replay {source.path.name}", unit="ev",
                   unit_scale=True, disable=None if progress is None else not progress) as bar:
+            t_prev = 0
             for events, until in source.windows(window_us):
-                _write(out, chain.process(events, until=until), counts)
+                head_t, head_angle = source.head_samples(t_prev, until)
+                _write(out, chain.process(events, until=until, head_t_us=head_t,
+                                          head_angle_rad=head_angle), counts)
+                t_prev = until
                 n_events += len(events)
                 t_last = int(events["t"][-1]) if len(events) else t_last
                 bar.update(len(events))
-        _write(out, chain.finish(), counts)
+        head_t, head_angle = source.head_samples(t_prev, np.iinfo(np.int64).max)
+        _write(out, chain.finish(head_t_us=head_t, head_angle_rad=head_angle), counts)
         out.h5.attrs["events"] = n_events
         out.h5.attrs["complete"] = True
     return ReplayResult(source.path, target, n_events, counts, 0.0, t_last / 1e6)

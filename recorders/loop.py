@@ -272,7 +272,9 @@ class ClosedLoop:
 
     def finish(self) -> None:
         """Flush the perception chain's last slot into ``/online``."""
-        for group, rows in self.perception.finish().items():
+        head = np.array(self._pending_head[-64:], dtype=[("t", "<i8"), ("a", "<f8")])
+        out = self.perception.finish(head_t_us=head["t"], head_angle_rad=head["a"])
+        for group, rows in out.items():
             self.writer.append_group(f"online/{group}",
                                      **{k: rows[k] for k in rows.dtype.names})
 

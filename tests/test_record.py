@@ -120,3 +120,17 @@ def test_sigkill_leaves_a_readable_partial_file(tmp_path):
     with Recording(partial) as rec:
         # everything up to the last flush is there: at least what we saw before the kill
         assert rec.read_group("robot")["t"][-1] >= seen
+
+
+def test_replay_reproduces_the_online_run(short, tmp_path):
+    """Replaying --stage control gives the spikes, poles, depths and commands of /online."""
+    from pipelines.replay import replay_file
+
+    path, _ = short
+    out = replay_file(path, stage="control", out=tmp_path / "r.h5").output
+    with h5py.File(path) as online, h5py.File(out) as replayed:
+        for group in ("snn", "pole", "depth", "control"):
+            for key in replayed[group]:
+                a, b = online[f"online/{group}/{key}"][()], replayed[f"{group}/{key}"][()]
+                assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True), (group, key)
+        assert len(replayed["control/t"]) > 5
