@@ -33,6 +33,10 @@ def run_benchmarks(which: str, *, n_events: int | None = None) -> list[dict]:
         from recorders import dvs  # no MuJoCo: the emulator works on any frames
 
         rows += dvs.bench()
+    if which in ("record", "all"):
+        from recorders import bench as record_bench  # MuJoCo: imported only when asked
+
+        rows += record_bench.run()
     for row in rows:
         row["machine"] = machine()
     return rows
