@@ -17,3 +17,22 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.fail(f"real recordings not found at {SHARED_DATA}; set EVENTKIT_SHARED_DATA")
     return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def short_recording(tmp_path_factory) -> Path:
+    """A 4 s closed-loop recording of paper case 2 (seed 0), made once per test session."""
+    from recorders.loop import RecordConfig, record
+
+    path = tmp_path_factory.mktemp("short") / "paper-case2-4s.h5"
+    record(RecordConfig(scene="paper-case2", duration_s=4.0), path, progress=False)
+    return path
+
+
+@pytest.fixture(scope="session")
+def short_replay(short_recording, tmp_path_factory) -> Path:
+    """``eventkit replay --stage control`` of :func:`short_recording`."""
+    from pipelines.replay import replay_file
+
+    out = tmp_path_factory.mktemp("short_replay") / "paper-case2-4s.replay.h5"
+    return replay_file(short_recording, stage="control", out=out).output
