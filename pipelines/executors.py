@@ -1,0 +1,150 @@
+"""Running independent tasks serially, in a local process pool, or on Dask.
+
+Each task is a picklable call ``fn(**kwargs)`` returning a dict (one table row). A task
+that raises, or whose worker process dies, becomes a failed result carrying its error; the
+other tasks are not lost. Results come back in task order whatever the executor, so tables
+are identical across executors.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from tqdm import tqdm
+
+from eventkit.errors import EventkitError
+
+EXECUTORS = ("serial", "processes", "dask")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: ``fn(**kwargs)``, named by ``key`` in tables and errors."""
+
+    key: str
+    fn: Callable[..., dict]
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """What a task returned (``ok``) or why it failed."""
+
+    key: str
+    ok: bool
+    value: dict[str, Any] | None
+    error: str | None
+    seconds: float
+
+
+def _call(task: Task) -> TaskResult:
+    start = time.perf_counter()
+    try:
+        value = task.fn(**task.kwargs)
+        return TaskResult(task.key, True, value, None, time.perf_counter() - start)
+    except Exception as e:  # noqa: BLE001 - a failed task is a row, not a crash
+        message = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+        if not isinstance(e, EventkitError):
+            message += " | " + traceback.format_exc(limit=3).strip().splitlines()[-1]
+        return TaskResult(task.key, False, None, message, time.perf_counter() - start)
+
+
+def _failed(task: Task, why: str) -> TaskResult:
+    return TaskResult(task.key, False, None, why, 0.0)
+
+
+def run_serial(tasks: Sequence[Task], bar) -> list[TaskResult]:
+    out = []
+    for task in tasks:
+        out.append(_call(task))
+        bar.update(1)
+    return out
+
+
+def _pool(workers: int | None) -> cf.ProcessPoolExecutor:
+    ctx = multiprocessing.get_context("spawn")  # no inherited locks or open HDF5 files
+    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+
+
+def run_processes(tasks: Sequence[Task], workers: int | None, bar) -> list[TaskResult]:
+    """A local pool. When a worker dies every pending task of the pool is lost with it, so
+    those tasks are rerun one at a time, each in a fresh process: only the task that kills
+    its worker fails."""
+    results: dict[int, TaskResult] = {}
+    broken = []
+    with _pool(workers) as pool:
+        futures = {pool.submit(_call, task): i for i, task in enumerate(tasks)}
+        for future in cf.as_completed(futures):
+            i = futures[future]
+            try:
+                results[i] = future.result()
+                bar.update(1)
+            except cf.process.BrokenProcessPool:
+                broken.append(i)
+    for i in sorted(broken):
+        with _pool(1) as pool:
+            try:
+                results[i] = pool.submit(_call, tasks[i]).result()
+            except cf.process.BrokenProcessPool:
+                results[i] = _failed(tasks[i], "worker process died")
+        bar.update(1)
+    return [results[i] for i in range(len(tasks))]
+
+
+def run_dask(tasks: Sequence[Task], workers: int | None, scheduler: str | None,
+             bar) -> list[TaskResult]:
+    """On a Dask cluster: a new LocalCluster, or the scheduler at ``scheduler``."""
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
+                               dashboard_address=None, host="127.0.0.1")
+    try:
+        client = Client(cluster if cluster is not None else scheduler, timeout="30s")
+    except OSError as e:
+        raise EventkitError(f"--scheduler {scheduler}: cannot connect ({e}); start it with "
+                            "'dask scheduler' or leave --scheduler out for a local cluster"
+                            ) from e
+    try:
+        futures = [client.submit(_call, t, key=f"eventkit-{i}-{t.key}", pure=False)
+                   for i, t in enumerate(tasks)]
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: dict[int, TaskResult] = {}
+        for future in as_completed(futures):
+            i = index[future.key]
+            try:
+                results[i] = future.result()
+            except Exception as e:  # noqa: BLE001 - e.g. KilledWorker
+                results[i] = _failed(tasks[i], f"{type(e).__name__}: {e}")
+            bar.update(1)
+        return [results[i] for i in range(len(tasks))]
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_tasks(tasks: Sequence[Task], *, executor: str = "serial", workers: int | None = None,
+              scheduler: str | None = None, progress: bool | None = None,
+              desc: str = "tasks") -> list[TaskResult]:
+    """Run ``tasks`` on the chosen executor; results in task order."""
+    if executor not in EXECUTORS:
+        raise EventkitError(f"--executor {executor}: choose one of {', '.join(EXECUTORS)}")
+    if workers is not None and workers < 1:
+        raise EventkitError(f"--workers {workers}: must be at least 1")
+    if scheduler is not None and executor != "dask":
+        raise EventkitError("--scheduler needs --executor dask")
+    with tqdm(total=len(tasks), desc=desc, unit="task",
+              disable=None if progress is None else not progress) as bar:
+        if executor == "serial":
+            return run_serial(tasks, bar)
+        if executor == "processes":
+            return run_processes(tasks, workers, bar)
+        return run_dask(tasks, workers, scheduler, bar)

@@ -1,0 +1,57 @@
+"""Executors: equal results in task order, failures become rows, dead workers are contained."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from pipelines.executors import Task, run_tasks
+
+
+def square(x: int) -> dict:
+    return {"x": x, "square": x * x, "pid": os.getpid()}
+
+
+def fail(x: int) -> dict:
+    raise ValueError(f"bad input {x}")
+
+
+def die(x: int) -> dict:
+    os._exit(7)  # the worker process dies without a Python exception
+
+
+def tasks():
+    return [Task(f"t{x}", square, {"x": x}) for x in range(5)] + [Task("bad", fail, {"x": 9})]
+
+
+def strip(results):
+    return [(r.key, r.ok, None if r.value is None else r.value["square"], r.error)
+            for r in results]
+
+
+@pytest.mark.parametrize("executor", ["serial", "processes", "dask"])
+def test_every_executor_gives_the_same_results_in_order(executor):
+    results = run_tasks(tasks(), executor=executor, workers=2, progress=False)
+    assert strip(results) == strip(run_tasks(tasks(), executor="serial", progress=False))
+    assert [r.key for r in results] == ["t0", "t1", "t2", "t3", "t4", "bad"]
+    bad = results[-1]
+    assert not bad.ok and "ValueError: bad input 9" in bad.error
+    if executor != "serial":  # the work really left this process
+        assert all(r.value["pid"] != os.getpid() for r in results if r.ok)
+
+
+def test_a_dying_worker_fails_only_its_task():
+    work = [Task("a", square, {"x": 2}), Task("dies", die, {"x": 0}), Task("b", square, {"x": 3})]
+    results = run_tasks(work, executor="processes", workers=1, progress=False)
+    assert [r.ok for r in results] == [True, False, True]
+    assert "died" in results[1].error and results[2].value["square"] == 9
+
+
+def test_bad_executor_arguments_are_refused():
+    from eventkit.errors import EventkitError
+
+    with pytest.raises(EventkitError, match="--executor"):
+        run_tasks(tasks(), executor="threads")
+    with pytest.raises(EventkitError, match="--scheduler"):
+        run_tasks(tasks(), executor="serial", scheduler="tcp://127.0.0.1:1")
