@@ -156,37 +156,203 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _add_executor_flags(p) -> None:
+    p.add_argument("--executor", default="serial", choices=("serial", "processes", "dask"),
+                   help="where tasks run: here, a local process pool, or Dask")
+    p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="a running Dask scheduler (default: start a LocalCluster)")
+    p.add_argument("--resume", action="store_true",
+                   help="skip recordings whose complete output already exists")
+
+
 def _add_replay(sub) -> None:
-    p = sub.add_parser("replay", help="run recordings through the SNN and pole stages",
+    p = sub.add_parser("replay", help="run recordings through the perception stages",
                        description="Replay recordings (or any importable file) through the "
-                       "perception stages and write <name>.replay.h5.")
+                       "perception stages and write <name>.replay.h5; with ground truth, "
+                       "measure each stage (docs/metrics.md).")
     p.add_argument("files", nargs="+", metavar="FILE", help="recordings or importable files")
-    p.add_argument("--stage", default="pole", choices=("snn", "pole", "depth", "control"),
+    p.add_argument("--stage", default="pole",
+                   choices=("snn", "pole", "depth", "headmotion", "control", "all"),
                    help="last stage to run; earlier stages run too (default: pole)")
     p.add_argument("--out", help="output .h5 (one input) or folder for <name>.replay.h5 "
                    "(default: beside each input)")
+    p.add_argument("--metrics", metavar="TABLE", help="write the metrics table (.csv or .json)")
+    p.add_argument("--rrd", metavar="OUT.rrd", help="write a rerun timeline (one input)")
     p.add_argument("--slot-ms", type=float, help="pole time slot, ms (default 50)")
     p.add_argument("--detector", choices=("snn", "opencv"),
                    help="line detector: the spiking network (default) or OpenCV's HoughLines")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a parameter, e.g. snn.threshold=30 or pole.method=paper")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    _add_executor_flags(p)
     _add_sensor_flags(p)
     p.set_defaults(func=_cmd_replay)
 
 
-def _cmd_replay(args) -> int:
-    from pipelines.replay import replay_file
+def _early_sets(args) -> list[str]:
+    sets = []
+    if args.slot_ms is not None:
+        sets += [f"pole.slot_ms={args.slot_ms}", f"framehough.slot_ms={args.slot_ms}"]
+    if args.detector is not None:
+        sets.append(f"perception.detector={args.detector}")
+    return sets + list(args.sets)
 
-    for path in args.files:
-        r = replay_file(path, stage=args.stage, out=args.out, sets=args.sets,
-                        slot_ms=args.slot_ms, detector=args.detector, force=args.force,
-                        width=args.width, height=args.height, many=len(args.files) > 1)
-        rows = ", ".join(f"{n} {g}" for g, n in r.rows.items())
-        speed = r.duration_s / r.seconds if r.seconds > 0 else float("inf")
-        print(f"wrote {r.output}: {rows} from {r.events} events "
-              f"({r.duration_s:.2f} s of data in {r.seconds:.2f} s, {speed:.1f}x real time)")
+
+def _print_table(table) -> None:
+    columns = [c for c in table.columns if c != "output"]
+    print(table[columns].to_string(index=False))
+    if "output" in table:
+        for _, row in table.iterrows():
+            if row.get("status") == "ok":
+                print(f"wrote {row['output']}")
+
+
+def _report_failures(table) -> int:
+    if "status" not in table or not (table["status"] == "failed").any():
+        return 0
+    failed = table[table["status"] == "failed"]
+    for _, row in failed.iterrows():
+        print(f"eventkit: error: {row['file']}: {row['error']}", file=sys.stderr)
+    print(f"eventkit: {len(failed)} of {len(table)} tasks failed", file=sys.stderr)
+    return 1
+
+
+def _cmd_replay(args) -> int:
+    from pipelines.batch import replay_many
+
+    if args.rrd and len(args.files) > 1:
+        _fail("--rrd takes one input file; run replay once per file for several timelines")
+    table = replay_many(args.files, stage=args.stage, out=args.out, sets=_early_sets(args),
+                        executor=args.executor, workers=args.workers,
+                        scheduler=args.scheduler, resume=args.resume, force=args.force,
+                        width=args.width, height=args.height)
+    if len(table) == 1 and table["status"].iloc[0] == "failed":
+        _fail(table["error"].iloc[0])  # one input: its error is the command's error
+    _print_table(table)
+    if args.metrics:
+        from pipelines.metrics import write_table
+
+        write_table(table, args.metrics)
+        print(f"wrote {args.metrics}")
+    if args.rrd:
+        from pipelines.rrd import write_rrd
+
+        rrd = write_rrd(args.files[0], table["output"].iloc[0], args.rrd, force=args.force)
+        print(f"wrote {rrd}")
+    return _report_failures(table)
+
+
+def _add_sweep(sub) -> None:
+    p = sub.add_parser("sweep", help="replay a folder of recordings over a parameter grid")
+    p.add_argument("folder", metavar="DIR", help="folder of recordings (*.h5)")
+    p.add_argument("--set", dest="grid", action="append", default=[], metavar="KEY=V1,V2",
+                   help="a grid axis, e.g. snn.threshold=30,40,50 (repeatable)")
+    p.add_argument("--stage", default="control",
+                   choices=("snn", "pole", "depth", "headmotion", "control", "all"))
+    p.add_argument("--out", help="output folder (default DIR/sweep)")
+    p.add_argument("--metrics", metavar="TABLE", help="write the table (.csv or .json)")
+    _add_executor_flags(p)
+    p.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_sweep(args) -> int:
+    from pipelines.batch import best_per_metric, parse_grid, sweep
+
+    if not args.grid:
+        _fail("sweep needs at least one --set KEY=V1,V2")
+    table = sweep(args.folder, args.grid, out=args.out, stage=args.stage,
+                  executor=args.executor, workers=args.workers, scheduler=args.scheduler,
+                  resume=args.resume)
+    _print_table(table)
+    if args.metrics:
+        from pipelines.metrics import write_table
+
+        write_table(table, args.metrics)
+        print(f"wrote {args.metrics}")
+    best = best_per_metric(table, list(parse_grid(args.grid)[0]))
+    if len(best):
+        print("best parameter set per metric:")
+        print(best.to_string(index=False))
+    return _report_failures(table)
+
+
+def _add_figures(sub) -> None:
+    p = sub.add_parser("figures", help="the paper's Figures 5, 7 and 8 for a recording")
+    p.add_argument("file", metavar="FILE", help="a recording made by eventkit record")
+    p.add_argument("--out", required=True, help="folder for the PNGs")
+    p.add_argument("--replay", help="its replay (default: the recording's /online groups)")
+    p.set_defaults(func=_cmd_figures)
+
+
+def _cmd_figures(args) -> int:
+    import warnings
+
+    from pipelines.figures import FigureSkippedWarning, make_figures
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", FigureSkippedWarning)
+        paths = make_figures(args.file, args.out, replay_path=args.replay)
+    for w in caught:
+        if issubclass(w.category, FigureSkippedWarning):
+            print(f"eventkit: skipped: {w.message}", file=sys.stderr)
+    for path in paths:
+        print(f"wrote {path}")
     return 0
+
+
+def _add_view(sub) -> None:
+    p = sub.add_parser("view", help="open a rerun timeline (.rrd) in the viewer")
+    p.add_argument("file", metavar="FILE.rrd")
+    p.add_argument("--web", action="store_true", help="serve the web viewer instead")
+    p.set_defaults(func=_cmd_view)
+
+
+def _cmd_view(args) -> int:
+    from pipelines.rrd import view
+
+    view(args.file, web=args.web)
+    return 0
+
+
+def _add_dataset(sub) -> None:
+    p = sub.add_parser("dataset", help="build or evaluate a named suite of recordings")
+    dsub = p.add_subparsers(dest="action", metavar="ACTION", parser_class=_Parser)
+    dsub.required = True
+    b = dsub.add_parser("build", help="record a suite (complete files are skipped)")
+    b.add_argument("name", help="suite name: paper or random-20 (datasets/suites.json)")
+    b.add_argument("--out", required=True, help="folder for the recordings")
+    b.add_argument("--force", action="store_true", help="record complete files again")
+    b.set_defaults(func=_cmd_dataset_build)
+    e = dsub.add_parser("eval", help="replay a folder of recordings and print its metrics")
+    e.add_argument("folder", metavar="DIR")
+    e.add_argument("--metrics", metavar="TABLE", help="write the table (.csv or .json)")
+    e.add_argument("--stage", default="all",
+                   choices=("snn", "pole", "depth", "headmotion", "control", "all"))
+    _add_executor_flags(e)
+    e.set_defaults(func=_cmd_dataset_eval)
+
+
+def _cmd_dataset_build(args) -> int:
+    from datasets.suites import build_suite
+
+    build_suite(args.name, args.out, force=args.force)
+    return 0
+
+
+def _cmd_dataset_eval(args) -> int:
+    from pipelines.batch import recordings_in, replay_many
+
+    table = replay_many([str(p) for p in recordings_in(args.folder)], stage=args.stage,
+                        out=args.folder, executor=args.executor, workers=args.workers,
+                        scheduler=args.scheduler, resume=args.resume, force=True)
+    _print_table(table)
+    if args.metrics:
+        from pipelines.metrics import write_table
+
+        write_table(table, args.metrics)
+        print(f"wrote {args.metrics}")
+    return _report_failures(table)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -196,7 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"eventkit {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for add in (_add_convert, _add_info, _add_replay, _add_record, _add_bench):
+    for add in (_add_convert, _add_info, _add_replay, _add_sweep, _add_record, _add_dataset,
+                _add_figures, _add_view, _add_bench):
         add(sub)
     return parser
 

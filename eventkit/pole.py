@@ -301,12 +301,25 @@ def paper_pole(theta, rho, polarity, *, max_dtheta_deg=5.0, min_width_px=2.0, ro
 
 def _box_sum(h: np.ndarray, rt: int, rr: int) -> np.ndarray:
     """Sum of ``h`` over the (2rt+1) x (2rr+1) window centred on each cell (zero padding)."""
-    p = np.pad(h, ((rt + 1, rt), (rr + 1, rr)))
-    c = p.cumsum(0).cumsum(1)
     n0, n1 = h.shape
+    p = np.zeros((n0 + 2 * rt + 1, n1 + 2 * rr + 1))  # np.pad costs more than the sums here
+    p[rt + 1:rt + 1 + n0, rr + 1:rr + 1 + n1] = h
+    c = p.cumsum(0).cumsum(1)
     w0, w1 = 2 * rt + 1, 2 * rr + 1
     return (c[w0:w0 + n0, w1:w1 + n1] - c[:n0, w1:w1 + n1]
             - c[w0:w0 + n0, :n1] + c[:n0, :n1])
+
+
+def _box_region(h: np.ndarray, rt: int, rr: int, rows: slice, cols: slice) -> np.ndarray:
+    """:func:`_box_sum` of ``h``, but only for the cells ``[rows, cols]``.
+
+    Every cell a window there can reach lies in ``h`` widened by the radii, so the box sum of
+    that sub-array equals the full one on ``[rows, cols]``.
+    """
+    n0, n1 = h.shape
+    a, c = max(rows.start - rt, 0), max(cols.start - rr, 0)
+    sub = _box_sum(h[a:min(rows.stop + rt, n0), c:min(cols.stop + rr, n1)], rt, rr)
+    return sub[rows.start - a:rows.stop - a, cols.start - c:cols.stop - c]
 
 
 LINE_DTYPE = np.dtype([("theta", "<f8"), ("rho", "<f8"), ("support", "<f8"),
@@ -359,8 +372,9 @@ def extract_lines(theta, rho, t=None, weight=None, *, cluster_dtheta_deg=3,
         h = np.zeros((180, int(rho.max()) - r0 + 1), np.float64)
         np.add.at(h, (theta, rho - r0), wt)
         free = np.ones(theta.size, bool)
+        rt, rr = cluster_dtheta_deg, cluster_drho_px
+        box = _box_sum(h, rt, rr)
         for _ in range(max_lines):
-            box = _box_sum(h, cluster_dtheta_deg, cluster_drho_px)
             k = int(np.argmax(box))
             if box.flat[k] < min_support:
                 break
@@ -371,6 +385,11 @@ def extract_lines(theta, rho, t=None, weight=None, *, cluster_dtheta_deg=3,
                 break
             free &= ~member
             np.add.at(h, (theta[member], rho[member] - r0), -wt[member])
+            # the removed spikes lie within the window around (tk, rk): only box cells
+            # within twice the radii of it change
+            rows = slice(max(tk - 2 * rt, 0), min(tk + 2 * rt + 1, h.shape[0]))
+            cols = slice(max(rk - 2 * rr, 0), min(rk + 2 * rr + 1, h.shape[1]))
+            box[rows, cols] = _box_region(h, rt, rr, rows, cols)
             r, tm, w = rho[member].astype(np.float64), tt[member], wt[member]
             sw = w.sum()
             rm, tmm = (w @ r) / sw, (w @ tm) / sw

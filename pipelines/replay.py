@@ -21,7 +21,7 @@ from eventkit.config import apply_overrides, dumps, from_jsonable
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.h5out import H5Output
 from eventkit.importers import detect_format, open_source
-from eventkit.perception import GROUP_DTYPES, STAGES, Perception, default_configs
+from eventkit.perception import GROUP_DTYPES, Perception, default_configs
 from eventkit.recording import Recording
 
 
@@ -104,14 +104,27 @@ class EventInput:
             self._rec.close()
 
 
+REPLAY_STAGES = ("snn", "pole", "depth", "headmotion", "control", "all")
+"""What ``--stage`` accepts, in order; each runs the stages before it. ``headmotion`` (the
+FFT analysis of the head's trajectory, from ground truth) is not part of the event chain."""
+
+_CHAIN_STAGE = {"snn": "snn", "pole": "pole", "depth": "depth", "headmotion": "depth",
+                "control": "control", "all": "control"}
+
+
+def runs_headmotion(stage: str) -> bool:
+    """Whether ``--stage`` includes the head-motion analysis."""
+    return REPLAY_STAGES.index(stage) >= REPLAY_STAGES.index("headmotion")
+
+
 def resolve_configs(width: int, height: int, sets: Sequence[str] = (), *, stage: str = "pole",
                     slot_ms: float | None = None, detector: str | None = None,
                     stored: dict | None = None) -> dict:
     """Defaults, then the recording's own stored configuration (so a replay computes what
     the online loop did), then ``--stage``/``--slot-ms``/``--detector``, then ``--set``."""
-    if stage not in STAGES:
-        raise EventkitError(f"--stage {stage}: choose one of {', '.join(STAGES)}")
-    early = [f"perception.last_stage={stage}"]
+    if stage not in REPLAY_STAGES:
+        raise EventkitError(f"--stage {stage}: choose one of {', '.join(REPLAY_STAGES)}")
+    early = [f"perception.last_stage={_CHAIN_STAGE[stage]}"]
     if slot_ms is not None:
         early += [f"pole.slot_ms={slot_ms}", f"framehough.slot_ms={slot_ms}"]
     if detector is not None:
@@ -171,13 +184,31 @@ def replay_file(path: str | os.PathLike, *, stage: str = "pole",
                                   stored=source.stored_config)
         chain = Perception(configs, width=source.width, height=source.height)
         target = output_path(source.path, out, many=many)
-        result = _replay(source, chain, configs, stage, target, force, progress)
+        head = _headmotion(source, stage)
+        result = _replay(source, chain, configs, stage, target, force, progress, head)
     finally:
         source.close()
     return dataclasses.replace(result, seconds=time.perf_counter() - started)
 
 
-def _replay(source: EventInput, chain: Perception, configs, stage, target, force, progress):
+def _headmotion(source: EventInput, stage: str):
+    """The ``/headmotion`` group, for stages that include it and recordings that allow it."""
+    if not runs_headmotion(stage):
+        return None
+    has_truth = source._rec is not None and "ground_truth" in source._rec.h5
+    if not has_truth and stage != "headmotion":
+        return None  # "control"/"all" on real data: the event chain still runs
+    if not has_truth:
+        raise EventkitError(
+            f"{source.path}: --stage headmotion needs /ground_truth (a simulated recording); "
+            "real recordings have no camera trajectory")
+    from pipelines.headmotion import headmotion_group
+
+    return headmotion_group(source._rec)
+
+
+def _replay(source: EventInput, chain: Perception, configs, stage, target, force, progress,
+            head=None):
     out = H5Output(target, force=force)
     counts = {group: 0 for group in chain.groups}
     n_events, t_last = 0, 0
@@ -204,6 +235,11 @@ def _replay(source: EventInput, chain: Perception, configs, stage, target, force
                 bar.update(len(events))
         head_t, head_angle = source.head_samples(t_prev, np.iinfo(np.int64).max)
         _write(out, chain.finish(head_t_us=head_t, head_angle_rad=head_angle), counts)
+        if head is not None:
+            attrs, datasets = head
+            out.append_columns("headmotion", datasets)
+            out.h5.require_group("headmotion").attrs.update(attrs)
+            counts["headmotion"] = len(next(iter(datasets.values())))
         out.h5.attrs["events"] = n_events
         out.h5.attrs["complete"] = True
     return ReplayResult(source.path, target, n_events, counts, 0.0, t_last / 1e6)

@@ -36,3 +36,22 @@ def short_replay(short_recording, tmp_path_factory) -> Path:
 
     out = tmp_path_factory.mktemp("short_replay") / "paper-case2-4s.replay.h5"
     return replay_file(short_recording, stage="control", out=out).output
+
+
+@pytest.fixture(scope="session")
+def paper_runs(tmp_path_factory) -> dict:
+    """Both paper cases recorded closed loop (seed 0, 120 s limit): ``{scene: (path, result)}``.
+
+    Built through the ``paper`` dataset suite, as ``eventkit dataset build paper`` does; about
+    40 s of wall time each on the 2-core VM.
+    """
+    from datasets.suites import suite
+    from recorders.loop import RecordConfig, record
+
+    folder = tmp_path_factory.mktemp("paper")
+    runs = {}
+    for entry in suite("paper"):
+        path = folder / f"{entry.name}.h5"
+        config = RecordConfig(scene=entry.scene, seed=entry.seed, duration_s=entry.duration_s)
+        runs[entry.scene] = (path, record(config, path, progress=False))
+    return runs

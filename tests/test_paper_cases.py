@@ -10,14 +10,11 @@ import numpy as np
 import pytest
 
 from eventkit.recording import Recording
-from recorders.loop import RecordConfig, record
 
 
-@pytest.fixture(scope="module", params=["paper-case1", "paper-case2"])
-def paper_run(request, tmp_path_factory):
-    path = tmp_path_factory.mktemp("paper") / f"{request.param}.h5"
-    result = record(RecordConfig(scene=request.param, duration_s=120.0), path,
-                    progress=False)
+@pytest.fixture(params=["paper-case1", "paper-case2"])
+def paper_run(request, paper_runs):
+    path, result = paper_runs[request.param]
     return request.param, path, result
 
 

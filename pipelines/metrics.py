@@ -1,0 +1,544 @@
+"""Metrics of one replayed recording against the simulator's ground truth: one table row.
+
+:func:`recording_metrics` reads a simulated recording and its replay (``eventkit replay``)
+and returns one flat dict; :func:`metrics_table` stacks rows into a DataFrame and
+:func:`write_table` writes it as CSV or JSON. Every metric is defined in ``docs/metrics.md``;
+the functions it is built from (:func:`pole_detection`, :func:`pole_errors`,
+:func:`depth_errors`, :func:`command_agreement`, :func:`headmotion_metrics`) take plain arrays.
+
+Notes
+-----
+Times are integer µs relative to the recording's ``t_offset``; columns px from the left edge
+(64 = the optical axis, as the pole detector's ``offset``); depths m. Ground truth, sampled
+every 10 ms, is interpolated linearly to the time asked for. A metric that cannot be computed
+(no detection, no such group) is NaN in the row (empty in CSV, ``null`` in JSON).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+import hdf5plugin  # noqa: F401  (registers the Blosc filter)
+import numpy as np
+import pandas as pd
+
+from eventkit.errors import EventkitError
+from eventkit.recording import Recording
+from pipelines.headmotion import GROUP as HEADMOTION_GROUP
+from pipelines.headmotion import gait_frequency_hz, headmotion_group
+
+MIN_WIDTH_IN_VIEW_PX = 1.0
+"""A pole is in view only if its projected width at row 64 is at least this, px."""
+
+APPROACH_M = (0.5, 2.5)
+"""The approach: true depth within this range, m (the depth accuracy tests' range)."""
+
+DEFAULT_SLOT_MS = 50.0
+"""Pole slot used when neither the replay nor the recording stores ``pole.slot_ms``."""
+
+TABLE_FORMATS = (".csv", ".json")
+"""File name extensions :func:`write_table` writes."""
+
+NAN = math.nan
+
+
+# --- plain-array metrics ------------------------------------------------------------------
+
+def truth_at(t_truth, values, t) -> np.ndarray:
+    """Ground truth ``values`` (sampled at ``t_truth`` µs) linearly interpolated at ``t``.
+
+    Outside ``[t_truth[0], t_truth[-1]]`` the result is NaN (no extrapolation), and so is any
+    point next to a NaN sample.
+
+    Examples
+    --------
+    >>> truth_at([0, 10, 20], [1.0, 2.0, 4.0], [5, 15, 20, 25]).tolist()
+    [1.5, 3.0, 4.0, nan]
+    """
+    tt = np.asarray(t_truth, np.float64)
+    v = np.asarray(values, np.float64)
+    q = np.asarray(t, np.float64)
+    if tt.size == 0:
+        return np.full(q.shape, NAN)
+    out = np.interp(q, tt, v)
+    out[(q < tt[0]) | (q > tt[-1])] = NAN
+    return out
+
+
+def in_view(width_px, offset_px, sensor_width: int,
+            min_width_px: float = MIN_WIDTH_IN_VIEW_PX) -> np.ndarray:
+    """Whether the pole is in view: centre column ``0 <= offset < sensor_width`` and projected
+    width ``>= min_width_px`` (NaN is never in view).
+
+    Examples
+    --------
+    >>> in_view([4.0, 4.0, 0.5, 4.0, np.nan], [64.0, 128.0, 64.0, -0.1, 64.0], 128).tolist()
+    [True, False, False, False, False]
+    """
+    w = np.asarray(width_px, np.float64)
+    c = np.asarray(offset_px, np.float64)
+    with np.errstate(invalid="ignore"):
+        return (w >= min_width_px) & (c >= 0) & (c < sensor_width)
+
+
+def pole_detection(pole_t, slot_us: int, t_truth, width_truth, offset_truth, *,
+                   sensor_width: int, t_end_us: int | None = None,
+                   min_width_px: float = MIN_WIDTH_IN_VIEW_PX) -> dict[str, Any]:
+    """Detection rate over the slots whose end sees the pole in view.
+
+    Slot ``k`` is ``[k·slot, (k+1)·slot)``; a pole belongs to the slot whose end its ``t``
+    is (any ``t`` in ``(k·slot, (k+1)·slot]``). The slots counted are those ending within the
+    ground truth, ``(k+1)·slot <= t_end_us`` (default: the last ground-truth time).
+
+    Returns
+    -------
+    dict
+        ``slots``, ``slots_in_view``, ``detected_in_view``, ``detection_rate`` (the ratio;
+        NaN without slots in view), ``detections``, ``detections_out_of_view`` (poles in
+        slots whose end does not see the pole: false positives).
+
+    Examples
+    --------
+    >>> r = pole_detection([50, 150], 50, [0, 200], [5.0, 5.0], [60.0, 70.0],
+    ...                    sensor_width=128)
+    >>> r["slots_in_view"], r["detected_in_view"], r["detection_rate"]
+    (4, 2, 0.5)
+    """
+    slot_us = int(slot_us)
+    if slot_us <= 0:
+        raise EventkitError(f"metrics: slot must be positive, got {slot_us} us")
+    tt = np.asarray(t_truth, np.int64)
+    if t_end_us is None:
+        t_end_us = int(tt[-1]) if tt.size else 0
+    n_slots = int(t_end_us // slot_us)
+    ends = (np.arange(n_slots, dtype=np.int64) + 1) * slot_us
+    view = in_view(truth_at(tt, width_truth, ends), truth_at(tt, offset_truth, ends),
+                   sensor_width, min_width_px)
+    pt = np.asarray(pole_t, np.int64)
+    k = -(-pt // slot_us) - 1  # ceil(t / slot) - 1
+    k = np.unique(k[(k >= 0) & (k < n_slots)])
+    detected = np.zeros(n_slots, bool)
+    detected[k] = True
+    n_view = int(view.sum())
+    hit = int((detected & view).sum())
+    return {"slots": n_slots, "slots_in_view": n_view, "detected_in_view": hit,
+            "detection_rate": hit / n_view if n_view else NAN, "detections": int(pt.size),
+            "detections_out_of_view": int((detected & ~view).sum())}
+
+
+def _stats(err: np.ndarray, prefix: str, unit: str) -> dict[str, float]:
+    a = np.abs(err)
+    if err.size == 0:
+        return {f"{prefix}_abs_err_median_{unit}": NAN, f"{prefix}_abs_err_p90_{unit}": NAN,
+                f"{prefix}_bias_{unit}": NAN}
+    return {f"{prefix}_abs_err_median_{unit}": float(np.median(a)),
+            f"{prefix}_abs_err_p90_{unit}": float(np.percentile(a, 90)),
+            f"{prefix}_bias_{unit}": float(np.median(err))}
+
+
+def pole_errors(pole_t, width, offset, t_truth, width_truth, offset_truth, *,
+                sensor_width: int, min_width_px: float = MIN_WIDTH_IN_VIEW_PX
+                ) -> dict[str, Any]:
+    """Width and column errors of detected poles against the ground truth at each pole's t.
+
+    Only poles whose interpolated truth is in view (:func:`in_view`) and whose own value is
+    finite count. Errors are ``detected − truth``, px.
+
+    Returns
+    -------
+    dict
+        ``pole_errors_n`` and, for ``width`` and ``col``: ``pole_<x>_abs_err_median_px``,
+        ``pole_<x>_abs_err_p90_px`` (90th percentile, linear interpolation) and
+        ``pole_<x>_bias_px`` (median signed error).
+
+    Examples
+    --------
+    >>> r = pole_errors([10, 20, 30], [6.0, 4.0, 9.0], [64.0, 60.0, 70.0],
+    ...                 [0, 40], [5.0, 5.0], [64.0, 64.0], sensor_width=128)
+    >>> r["pole_errors_n"], r["pole_width_abs_err_median_px"], r["pole_col_bias_px"]
+    (3, 1.0, 0.0)
+    """
+    pt = np.asarray(pole_t, np.int64)
+    w = np.asarray(width, np.float64)
+    c = np.asarray(offset, np.float64)
+    wt = truth_at(t_truth, width_truth, pt)
+    ct = truth_at(t_truth, offset_truth, pt)
+    ok = in_view(wt, ct, sensor_width, min_width_px) & np.isfinite(w) & np.isfinite(c)
+    return {"pole_errors_n": int(ok.sum()), **_stats(w[ok] - wt[ok], "pole_width", "px"),
+            **_stats(c[ok] - ct[ok], "pole_col", "px")}
+
+
+def depth_errors(t, estimate, t_truth, depth_truth, *,
+                 depth_range_m: tuple[float, float] | None = None) -> dict[str, float]:
+    """Errors of one depth estimator against the true depth at each estimate's ``t``.
+
+    Rows considered: those whose interpolated true depth is finite and positive (and, with
+    ``depth_range_m = (lo, hi)``, ``lo <= depth <= hi``). An estimate is *defined* if finite.
+
+    Returns
+    -------
+    dict
+        ``n`` (rows considered), ``defined`` (fraction of them with an estimate),
+        ``abs_err_median_m`` (median of ``|estimate − truth|`` over defined rows),
+        ``rel_err_median`` (median of ``|estimate − truth| / truth``), ``bias_m`` (median
+        of ``estimate − truth``).
+
+    Examples
+    --------
+    >>> r = depth_errors([0, 1, 2, 3], [2.2, np.nan, 1.2, 0.45], [0, 3], [2.0, 0.5])
+    >>> r["n"], r["defined"], round(r["abs_err_median_m"], 9), round(r["rel_err_median"], 9)
+    (4, 0.75, 0.2, 0.1)
+    >>> round(r["bias_m"], 9)
+    0.2
+    """
+    q = np.asarray(t, np.int64)
+    est = np.asarray(estimate, np.float64)
+    truth = truth_at(t_truth, depth_truth, q)
+    with np.errstate(invalid="ignore"):
+        rows = np.isfinite(truth) & (truth > 0)
+        if depth_range_m is not None:
+            rows &= (truth >= depth_range_m[0]) & (truth <= depth_range_m[1])
+    defined = rows & np.isfinite(est)
+    n = int(rows.sum())
+    signed = est[defined] - truth[defined]
+    err = np.abs(signed)
+    return {"n": n, "defined": float(defined.sum() / n) if n else NAN,
+            "abs_err_median_m": float(np.median(err)) if err.size else NAN,
+            "rel_err_median": float(np.median(err / truth[defined])) if err.size else NAN,
+            "bias_m": float(np.median(signed)) if err.size else NAN}
+
+
+def command_agreement(t_a, command_a, t_b, command_b) -> dict[str, Any]:
+    """How far two command sequences (e.g. replayed and online) agree.
+
+    Returns
+    -------
+    dict
+        ``matched`` (rows whose ``t`` occurs in both), ``agreement`` (fraction of matched
+        rows with equal commands; NaN if none match), ``identical`` (same length, same ``t``
+        and same commands, row by row).
+
+    Examples
+    --------
+    >>> command_agreement([1, 2, 3, 4], [0, 1, 1, -1], [2, 3, 4, 5], [1, 0, -1, 0])
+    {'matched': 3, 'agreement': 0.6666666666666666, 'identical': False}
+    """
+    ta, tb = np.asarray(t_a, np.int64), np.asarray(t_b, np.int64)
+    ca, cb = np.asarray(command_a), np.asarray(command_b)
+    _, ia, ib = np.intersect1d(ta, tb, assume_unique=False, return_indices=True)
+    matched = int(ia.size)
+    identical = bool(ta.size == tb.size and np.array_equal(ta, tb) and np.array_equal(ca, cb))
+    return {"matched": matched,
+            "agreement": float(np.mean(ca[ia] == cb[ib])) if matched else NAN,
+            "identical": identical}
+
+
+def headmotion_metrics(frequency_hz: float, amplitude_m: float, t_us, reconstructed,
+                       t_truth, lateral_truth, *, gait_frequency: float) -> dict[str, float]:
+    """Head motion against the ground-truth lateral trajectory and the gait's frequency.
+
+    ``lateral_truth`` (m, at ``t_truth``) is the measured lateral offset from the mean path;
+    ``reconstructed`` (m, at ``t_us``) the analysis's model of it.
+
+    Returns
+    -------
+    dict
+        ``headmotion_frequency_rel_err`` ``(f − f_gait)/f_gait``;
+        ``headmotion_amplitude_truth_m`` ``√2·RMS`` of the true lateral offset after
+        removing its least-squares mean and linear drift (the amplitude of a sinusoid of the
+        same power); ``headmotion_amplitude_rel_err`` ``A/A_truth − 1``;
+        ``headmotion_rms_err_m`` RMS of ``reconstructed − truth`` at the common samples.
+
+    Examples
+    --------
+    >>> t = np.arange(0, 10_000_000, 10_000)
+    >>> y = 0.1 * np.sin(2 * np.pi * 0.32e-6 * t)               # 3.2 periods
+    >>> r = headmotion_metrics(0.32, 0.1, t, y, t, y, gait_frequency=0.32)
+    >>> r["headmotion_frequency_rel_err"], r["headmotion_rms_err_m"]
+    (0.0, 0.0)
+    >>> round(r["headmotion_amplitude_truth_m"], 2)
+    0.1
+    """
+    tt = np.asarray(t_truth, np.int64)
+    yt = np.asarray(lateral_truth, np.float64)
+    if yt.size >= 3:
+        tau = (tt - tt[0]) * 1e-6
+        base = np.stack([np.ones_like(tau), tau], axis=1)
+        coef, *_ = np.linalg.lstsq(base, yt, rcond=None)
+        a_truth = float(math.sqrt(2.0) * np.sqrt(np.mean((yt - base @ coef) ** 2)))
+    else:
+        a_truth = NAN
+    q = np.asarray(t_us, np.int64)
+    common = np.isin(q, tt)
+    if common.any():
+        idx = np.searchsorted(tt, q[common])
+        rms = float(np.sqrt(np.mean((np.asarray(reconstructed, np.float64)[common]
+                                     - yt[idx]) ** 2)))
+    else:
+        rms = NAN
+    f_err = (frequency_hz - gait_frequency) / gait_frequency if gait_frequency > 0 else NAN
+    return {"headmotion_frequency_rel_err": float(f_err),
+            "headmotion_amplitude_truth_m": a_truth,
+            "headmotion_amplitude_rel_err": float(amplitude_m / a_truth - 1) if a_truth > 0
+            else NAN,
+            "headmotion_rms_err_m": rms}
+
+
+# --- one recording ------------------------------------------------------------------------
+
+def _read(h5: h5py.File, group: str) -> dict[str, np.ndarray] | None:
+    if group not in h5 or not isinstance(h5[group], h5py.Group):
+        return None
+    g = h5[group]
+    return {k: v[()] for k, v in g.items() if isinstance(v, h5py.Dataset)}
+
+
+def _config(attrs: Mapping[str, Any]) -> dict[str, Any]:
+    try:
+        return json.loads(attrs.get("config", "{}"))
+    except (TypeError, json.JSONDecodeError):
+        return {}
+
+
+def _get(config: Mapping[str, Any], section: str, key: str, default=None):
+    value = config.get(section, {})
+    return value.get(key, default) if isinstance(value, Mapping) else default
+
+
+def _py(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, bytes):
+        return value.decode()
+    return value
+
+
+def recording_metrics(recording_path: str | os.PathLike,
+                      replay_path: str | os.PathLike | None) -> dict[str, Any]:
+    """All metrics of one recording and its replay, as one flat row.
+
+    Parameters
+    ----------
+    recording_path : path-like
+        A simulated recording (``eventkit record``), with ``/ground_truth``.
+    replay_path : path-like or None
+        Its ``eventkit replay`` output (``--stage control`` for every metric; a shorter
+        stage leaves the later metrics NaN). ``None``: evaluate the ``/online`` groups the
+        closed loop wrote instead (``evaluated = "online"``; command agreement is then NaN).
+
+    Returns
+    -------
+    dict
+        ``{name: float | int | bool | str}``, every key always present; see docs/metrics.md.
+
+    Raises
+    ------
+    EventkitError
+        The recording has no ``/ground_truth`` (an imported real recording), a file is
+        not readable, or the replay's ``input`` attribute names another file.
+    """
+    recording_path = Path(recording_path)
+    with Recording(recording_path) as rec:
+        h5 = rec.h5
+        if "ground_truth/t" not in h5:
+            raise EventkitError(
+                f"{recording_path}: metrics need /ground_truth (a simulated recording from "
+                f"eventkit record); this file has none (source={rec.meta.source!r})")
+        gt = _read(h5, "ground_truth")
+        rec_config = dict(rec.config)
+        attrs = {k: _py(v) for k, v in h5.attrs.items()}
+        scene = _py(h5["scene"].attrs.get("name", "")) if "scene" in h5 else ""
+        online = {g: _read(h5, f"online/{g}") for g in ("pole", "depth", "control")}
+        calibration = ({k: _py(v) for k, v in h5["online/headmotion"].attrs.items()}
+                       if "online/headmotion" in h5 else {})
+        try:
+            computed = headmotion_group(rec)
+        except EventkitError as e:
+            computed = e
+        width = rec.width
+
+    if replay_path is not None:
+        replay_path = Path(replay_path)
+        if not replay_path.exists():
+            raise EventkitError(f"{replay_path}: no such replay file; run eventkit replay")
+        try:
+            f = h5py.File(replay_path, "r")
+        except OSError as e:
+            raise EventkitError(f"{replay_path}: not a readable HDF5 file ({e})") from e
+        with f:
+            made_from = Path(str(_py(f.attrs.get("input", "")))).name
+            if made_from and made_from != recording_path.name:
+                raise EventkitError(
+                    f"{replay_path}: is the replay of {made_from}, not of "
+                    f"{recording_path.name}; pass the matching pair")
+            groups = {g: _read(f, g) for g in ("pole", "depth", "control")}
+            replay_config = _config(f.attrs)
+            hm = None
+            if HEADMOTION_GROUP in f:
+                hm = ({k: _py(v) for k, v in f[HEADMOTION_GROUP].attrs.items()},
+                      _read(f, HEADMOTION_GROUP))
+        evaluated = "replay"
+    else:
+        groups, replay_config, hm, evaluated = online, rec_config, None, "online"
+
+    row: dict[str, Any] = {
+        "file": recording_path.name,
+        "replay": replay_path.name if replay_path is not None else "",
+        "evaluated": evaluated,
+        "scene": str(scene),
+        "seed": int(_get(rec_config, "record", "seed", -1)),
+        "detector": str(_get(replay_config, "perception", "detector", "")),
+        "pole_method": str(_get(replay_config, "pole", "method", "")),
+        "depth_method": str(_get(replay_config, "control", "depth", "")),
+        "outcome": str(attrs.get("outcome", "")),
+        "reached": str(attrs.get("outcome", "")) == "reached",
+    }
+    t_gt = gt["t"].astype(np.int64)
+    row["t_end_s"] = float(t_gt[-1] / 1e6) if t_gt.size else NAN
+    dist = gt.get("pole_distance", np.empty(0))
+    row["final_distance_m"] = float(dist[-1]) if dist.size else NAN
+
+    # pole
+    slot_ms = _get(replay_config, "pole", "slot_ms", None)
+    if slot_ms is None:
+        slot_ms = _get(rec_config, "pole", "slot_ms", DEFAULT_SLOT_MS)
+    slot_us = int(round(float(slot_ms) * 1000))
+    poles = groups.get("pole")
+    if poles is None:  # a replay that stopped at the snn stage
+        poles = {"t": np.empty(0, np.int64), "width": np.empty(0), "offset": np.empty(0)}
+    det = pole_detection(poles["t"], slot_us, t_gt, gt["pole_width_px"], gt["pole_offset_px"],
+                         sensor_width=width)
+    row["pole_slot_ms"] = float(slot_ms)
+    row.update({f"pole_{k}": v for k, v in det.items()})
+    if "pole" not in groups or groups["pole"] is None:
+        row["pole_detection_rate"] = NAN
+    row.update(pole_errors(poles["t"], poles["width"], poles["offset"], t_gt,
+                           gt["pole_width_px"], gt["pole_offset_px"], sensor_width=width))
+
+    # depth
+    depth = groups.get("depth")
+    for name, column in (("paper", "distance"), ("robust", "distance_robust")):
+        for scope, rng in (("", None), ("_approach", APPROACH_M)):
+            if depth is not None:
+                r = depth_errors(depth["t"], depth[column], t_gt, gt["pole_depth"],
+                                 depth_range_m=rng)
+            else:
+                r = depth_errors([], [], t_gt, gt["pole_depth"], depth_range_m=rng)
+            row.update({f"depth_{name}{scope}_{k}": v for k, v in r.items()})
+
+    # head motion
+    f_gait = gait_frequency_hz(rec_config)
+    row["gait_frequency_hz"] = f_gait
+    hm_keys = ("headmotion_frequency_hz", "headmotion_amplitude_m", "headmotion_model_a",
+               "headmotion_model_b", "headmotion_frequency_rel_err",
+               "headmotion_amplitude_truth_m", "headmotion_amplitude_rel_err",
+               "headmotion_rms_err_m")
+    row.update(dict.fromkeys(hm_keys, NAN))
+    row["headmotion_source"] = ""
+    row["headmotion_segment"] = ""
+    if isinstance(computed, EventkitError):
+        row["headmotion_source"] = f"error: {computed}"
+    else:
+        c_attrs, c_data = computed
+        source, h_attrs, h_data = "computed", c_attrs, c_data
+        if hm is not None and "frequency_hz" in hm[0]:
+            source, h_attrs, h_data = "replay", hm[0], hm[1] or {}
+        truth_t, truth_y = c_data["t"], c_data["measured"]
+        if "measured" in h_data and "t" in h_data:
+            truth_t, truth_y = h_data["t"], h_data["measured"]
+        rec_t = h_data.get("t", c_data["t"])
+        rec_y = h_data.get("lateral", c_data["lateral"])
+        row.update({
+            "headmotion_source": source,
+            "headmotion_segment": str(h_attrs.get("segment", "")),
+            "headmotion_frequency_hz": float(h_attrs["frequency_hz"]),
+            "headmotion_amplitude_m": float(h_attrs["amplitude_m"]),
+            "headmotion_model_a": float(h_attrs.get("model_a", NAN)),
+            "headmotion_model_b": float(h_attrs.get("model_b", NAN)),
+        })
+        row.update(headmotion_metrics(row["headmotion_frequency_hz"],
+                                      row["headmotion_amplitude_m"], rec_t, rec_y,
+                                      truth_t, truth_y,
+                                      gait_frequency=f_gait if f_gait > 0 else NAN))
+    row["calibration_frequency_hz"] = float(calibration.get("frequency_hz", NAN))
+    row["calibration_amplitude_m"] = float(calibration.get("amplitude_m", NAN))
+
+    # control
+    mine, theirs = groups.get("control"), online.get("control")
+    row["control_n"] = int(mine["t"].size) if mine is not None else 0
+    row["control_n_online"] = int(theirs["t"].size) if theirs is not None else 0
+    if evaluated == "replay" and mine is not None and theirs is not None:
+        agree = command_agreement(mine["t"], mine["command"], theirs["t"], theirs["command"])
+    else:
+        agree = {"matched": 0, "agreement": NAN, "identical": False}
+    row.update({f"control_{k}": v for k, v in agree.items()})
+    return row
+
+
+# --- tables -------------------------------------------------------------------------------
+
+def metrics_table(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
+    """Rows of :func:`recording_metrics` as a DataFrame, one row per recording, ``file``
+    first; columns are the union of the rows' keys in first-seen order.
+
+    Examples
+    --------
+    >>> metrics_table([{"a": 1, "file": "x.h5"}, {"file": "y.h5", "b": 2.0}]).columns.tolist()
+    ['file', 'a', 'b']
+    """
+    rows = [dict(r) for r in rows]
+    columns: list[str] = []
+    for r in rows:
+        columns += [k for k in r if k not in columns]
+    if "file" in columns:
+        columns.remove("file")
+        columns.insert(0, "file")
+    return pd.DataFrame(rows, columns=columns)
+
+
+def _json_value(value: Any) -> Any:
+    value = _py(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_table(df: pd.DataFrame, path: str | os.PathLike) -> Path:
+    """Write a metrics table as CSV or JSON (records), by the file name's extension.
+
+    The file is written under ``<path>.partial`` and renamed, so no half-written table ever
+    carries the final name. CSV: a header row, no index, NaN as an empty field. JSON: a
+    list of ``{column: value}`` objects, floats written exactly (Python's shortest
+    round-trip ``repr``), NaN as ``null``.
+
+    Raises
+    ------
+    EventkitError
+        An extension other than ``.csv`` or ``.json``, or a folder that does not exist.
+    """
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in TABLE_FORMATS:
+        raise EventkitError(f"{path}: unknown table format {path.suffix or '(none)'!r}; "
+                            f"name the file .csv or .json")
+    if not path.parent.is_dir():
+        raise EventkitError(f"{path}: folder {path.parent} does not exist; create it first")
+    tmp = path.with_name(path.name + ".partial")
+    try:
+        if ext == ".csv":
+            df.to_csv(tmp, index=False)
+        else:
+            records = [{k: _json_value(v) for k, v in r.items()}
+                       for r in df.to_dict(orient="records")]
+            tmp.write_text(json.dumps(records, indent=1, allow_nan=False) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path

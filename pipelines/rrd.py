@@ -1,0 +1,890 @@
+"""Rerun logging: a recording and its replay as one ``.rrd`` file, and the viewer.
+
+:func:`write_rrd` reads a recording (or any importable event file) in time slots and the
+replay's groups, and logs on one timeline of simulated time (``sim_time``): per slot the
+event image with the detected lines and pole drawn on it, the spiking Hough network's
+potential map, and as series the pole's width, column, depth and the steering commands,
+against the ground truth where the recording has it; in 3D the snake's body, the head's
+trajectory and the pole. :func:`view` opens the file in the rerun viewer. See docs/rerun.md.
+
+The module is split as rerun's own examples are: reading (plain arrays: ``read_*``,
+:func:`iter_slots`, :class:`SpikeStream`), computing (images and line segments: pure
+functions) and logging (``log_*``, given a :class:`rerun.RecordingStream`); :func:`write_rrd`
+wires them. Every entity path is in :data:`ENTITY`, the timeline's name in
+:data:`TIMELINE`; time is set only through ``rec.set_time`` and ``rr.TimeColumn``.
+
+Examples
+--------
+>>> ENTITY.event_image, TIMELINE
+('events/image', 'sim_time')
+>>> clip_lines([90], [10], 128, 128).round(1).tolist()  # the vertical line x = 10
+[[[10.5, 128.0], [10.5, 0.0]]]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import subprocess
+import sys
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import hdf5plugin  # noqa: F401  (registers the Blosc filter for reading)
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from eventkit.config import from_jsonable
+from eventkit.errors import CorruptFileError, EventkitError, OutputExistsError
+from eventkit.events import EVENT_DTYPE
+from eventkit.h5out import partial_path
+from eventkit.importers import detect_format
+from eventkit.recording import Recording, is_recording
+from eventkit.snn import HoughSNN, SNNConfig
+
+__all__ = [
+    "ENTITY", "TIMELINE", "Entities", "ReplayTables", "WorldTables", "read_replay",
+    "read_world", "iter_slots", "SpikeStream", "event_image", "clip_lines", "slot_lines",
+    "pole_lines", "potential_image", "write_rrd", "view", "viewer_command",
+]
+
+
+# --- names ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Entities:
+    """Every rerun entity path :func:`write_rrd` logs to (docs/rerun.md says what is where)."""
+
+    event_image: str = "events/image"
+    """(H, W, 3) uint8 event image of the slot: ON green, OFF red (majority per pixel)."""
+    event_lines: str = "events/lines"
+    """LineStrips2D: the lines the detector found in the slot, coloured by polarity."""
+    event_pole: str = "events/pole"
+    """LineStrips2D: the detected pole's two edges and its centre line."""
+    snn_potential: str = "snn/potential"
+    """(180, 180, 3) uint8: the network's potentials at the slot's end (rows θ, columns ρ−1)."""
+    snn_spikes: str = "snn/spikes"
+    """Points2D: the slot's output spikes on the potential map."""
+    width: str = "plots/width/detected"
+    """Scalars: detected pole width, px."""
+    width_truth: str = "plots/width/truth"
+    """Scalars: ground-truth projected width at the reference row, px."""
+    column: str = "plots/column/detected"
+    """Scalars: detected centre column ``l`` at the reference row, px."""
+    column_truth: str = "plots/column/truth"
+    """Scalars: ground-truth centre column at the reference row, px."""
+    depth_paper: str = "plots/depth/paper"
+    """Scalars: depth by the paper's Eq. 4, m (undefined values left out)."""
+    depth_robust: str = "plots/depth/robust"
+    """Scalars: depth by the robust estimator, m."""
+    depth_truth: str = "plots/depth/truth"
+    """Scalars: ground-truth depth of the pole's axis along the optical axis, m."""
+    command: str = "plots/command/replay"
+    """Scalars: the replayed steering command (−1 left, 0 straight, +1 right)."""
+    command_online: str = "plots/command/online"
+    """Scalars: the command the closed loop decided while recording."""
+    world: str = "world"
+    """World frame (z up, metres)."""
+    head_trajectory: str = "world/head_trajectory"
+    """LineStrips3D (static): the DVS optical centre's whole path."""
+    body: str = "world/body"
+    """LineStrips3D + Points3D: head and the 15 modules at the slot's end."""
+    pole: str = "world/pole"
+    """Cylinders3D (static): the target pole."""
+    distractors: str = "world/distractors"
+    """Boxes3D / Cylinders3D (static): the scene's other objects."""
+
+    def paths(self) -> tuple[str, ...]:
+        """All entity paths, in field order."""
+        return tuple(getattr(self, f.name) for f in dataclasses.fields(self))
+
+
+ENTITY = Entities()
+"""The entity paths; change them here only."""
+
+TIMELINE = "sim_time"
+"""The timeline: seconds since the recording's start (``t / 1e6``; for an imported file,
+since its first event), as a rerun duration."""
+
+_ON_RGB = (0, 220, 0)
+_OFF_RGB = (230, 40, 40)
+_LINE_RGBA = {1: (140, 255, 140, 150), -1: (255, 140, 140, 150)}
+_POLE_RGB = (255, 215, 0)
+_DETECTED_RGB = (255, 150, 0)
+_TRUTH_RGB = (200, 200, 200)
+_ROBUST_RGB = (0, 190, 255)
+_ONLINE_RGB = (190, 120, 255)
+_BODY_RGB = (80, 160, 255)
+_HEAD_RGB = (255, 80, 80)
+_MODULE_RADIUS_M = 0.025
+"""Module capsule radius (docs/simulator.md), for the body's points."""
+
+
+# --- reading: plain arrays -----------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ReplayTables:
+    """What :func:`read_replay` reads from a ``.replay.h5``: small groups whole, config.
+
+    Attributes
+    ----------
+    width, height : int
+        Sensor size, px.
+    line_group : str or None
+        ``snn`` or ``framehough`` (the detector's spikes, streamed by :class:`SpikeStream`),
+        None when the replay has neither.
+    pole, depth, control : structured ndarray or None
+        The rows of ``/pole``, ``/depth``, ``/control``; None where the group is missing.
+    pole_row : float
+        Reference row of the pole's column ``l``, px (``pole.row`` of the replay's config).
+    slot_ms : float
+        The pole detector's time slot, ms.
+    snn : SNNConfig
+        The network's configuration the replay ran with.
+    """
+
+    path: Path
+    width: int
+    height: int
+    line_group: str | None
+    pole: np.ndarray | None
+    depth: np.ndarray | None
+    control: np.ndarray | None
+    pole_row: float
+    slot_ms: float
+    snn: SNNConfig
+
+
+@dataclass(frozen=True)
+class WorldTables:
+    """What :func:`read_world` reads from the recording besides the events.
+
+    Every field is None for a file without it (an imported real recording has none).
+    ``truth`` holds ``/ground_truth`` (``t``, ``camera_pos`` [N,3], ``body_pos`` [N,16,3],
+    ``pole_width_px``, ``pole_offset_px``, ``pole_depth``); ``scene`` the ``/scene`` JSON;
+    ``online_control`` the columns ``t``, ``command`` of ``/online/control``.
+    """
+
+    truth: dict[str, np.ndarray] | None = None
+    scene: dict | None = None
+    online_control: dict[str, np.ndarray] | None = None
+
+
+def _group_rows(h5: h5py.File, group: str) -> np.ndarray | None:
+    """A replay group's datasets as one structured array (None if the group is missing)."""
+    if group not in h5 or not isinstance(h5[group], h5py.Group):
+        return None
+    ds = {k: v for k, v in h5[group].items() if isinstance(v, h5py.Dataset) and v.ndim == 1}
+    if "t" not in ds:
+        return None
+    n = min(v.shape[0] for v in ds.values())
+    rows = np.empty(n, dtype=[(k, v.dtype) for k, v in ds.items()])
+    for k, v in ds.items():
+        rows[k] = v[:n]
+    return rows
+
+
+def read_replay(replay_path: str | os.PathLike) -> ReplayTables:
+    """Read a replay's small groups and configuration (``/snn`` is streamed, not read here).
+
+    Raises
+    ------
+    EventkitError
+        The file is missing, not HDF5, or not a replay (no ``sensor_width`` attribute).
+    """
+    path = Path(replay_path)
+    if not path.is_file():
+        raise EventkitError(f"{path}: no such replay file; run `eventkit replay` first")
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError as e:
+        raise CorruptFileError(f"{path}: not a readable HDF5 file ({e})") from e
+    with h5:
+        attrs = h5.attrs
+        if "sensor_width" not in attrs or "sensor_height" not in attrs:
+            raise EventkitError(
+                f"{path}: not an eventkit replay (no sensor_width/sensor_height attributes); "
+                "give the output of `eventkit replay`")
+        width, height = int(attrs["sensor_width"]), int(attrs["sensor_height"])
+        try:
+            stored = json.loads(attrs.get("config", "{}"))
+        except (TypeError, ValueError) as e:
+            raise CorruptFileError(f"{path}: attribute config is not JSON ({e})") from e
+        pole_cfg = stored.get("pole", {}) if isinstance(stored.get("pole"), dict) else {}
+        line_group = next((g for g in ("snn", "framehough") if f"{g}/t" in h5), None)
+        return ReplayTables(
+            path=path, width=width, height=height, line_group=line_group,
+            pole=_group_rows(h5, "pole"), depth=_group_rows(h5, "depth"),
+            control=_group_rows(h5, "control"),
+            pole_row=float(pole_cfg.get("row", height / 2)),
+            slot_ms=float(pole_cfg.get("slot_ms", 50.0)),
+            snn=from_jsonable({"snn": SNNConfig()}, stored)["snn"],
+        )
+
+
+_TRUTH_FIELDS = ("t", "camera_pos", "body_pos", "pole_width_px", "pole_offset_px",
+                 "pole_depth")
+
+
+def read_world(recording_path: str | os.PathLike) -> WorldTables:
+    """Ground truth, scene and online decisions of an eventkit recording (plain arrays).
+
+    A file that is not an eventkit recording (an importable format), or a recording without
+    these groups, gives None fields.
+    """
+    if not is_recording(recording_path):
+        return WorldTables()
+    with Recording(recording_path) as rec:
+        h5 = rec.h5
+        truth = None
+        if "ground_truth/t" in h5:
+            g = h5["ground_truth"]
+            truth = {k: g[k][()] for k in _TRUTH_FIELDS if k in g}
+        scene = None
+        if "scene" in h5 and "scene" in h5["scene"].attrs:
+            try:
+                scene = json.loads(h5["scene"].attrs["scene"])
+            except (TypeError, ValueError):
+                scene = None
+        online = None
+        if "online/control/t" in h5 and "online/control/command" in h5:
+            online = {k: h5[f"online/control/{k}"][()] for k in ("t", "command")}
+        return WorldTables(truth=truth, scene=scene, online_control=online)
+
+
+def iter_slots(recording_path: str | os.PathLike, slot_us: int, *,
+               max_slots: int | None = None, width: int | None = None,
+               height: int | None = None) -> Iterator[tuple[int, int, np.ndarray]]:
+    """Yield ``(t0, t1, events)`` for consecutive slots ``[t0, t1)`` from time 0 (µs).
+
+    An eventkit recording is read through :meth:`Recording.iter_time_windows`, up to its last
+    event; any other importable file through its importer (:class:`pipelines.replay.
+    EventInput`), re-cut into slots, with times relative to its first event as ``eventkit
+    convert`` stores them. Memory holds one slot (or one importer chunk). ``width``,
+    ``height``: the sensor size the caller expects (an :class:`EventkitError` if the file's
+    differs).
+    """
+    from pipelines.replay import EventInput  # replay imports tqdm etc.; keep this module light
+
+    if slot_us < 1:
+        raise EventkitError(f"slot of {slot_us} us: must be at least 1 us")
+
+    def check(w: int, h: int) -> None:
+        if (width is not None and w != width) or (height is not None and h != height):
+            raise EventkitError(
+                f"{recording_path}: sensor {w}x{h} px, but the replay is of a "
+                f"{width}x{height} sensor; give the recording the replay was made from")
+
+    if detect_format(recording_path) == "eventkit":
+        with Recording(recording_path) as rec:
+            check(rec.width, rec.height)
+            t_stop = (rec.t_end or 0) + 1
+            if max_slots is not None:
+                t_stop = min(t_stop, max_slots * slot_us)
+            for t0, events in rec.iter_time_windows(slot_us, t1=t_stop):
+                yield t0, t0 + slot_us, events
+        return
+    source = EventInput(recording_path, width=width, height=height)
+    try:
+        check(source.width, source.height)
+        yield from _reslot(source.windows(slot_us), slot_us, max_slots)
+    finally:
+        source.close()
+
+
+def _reslot(chunks, slot_us: int, max_slots: int | None):
+    """Cut ``(events, complete_until)`` chunks into regular slots."""
+    pending: list[np.ndarray] = []
+    k = 0
+    for events, until in chunks:
+        pending.append(events)
+        buf = np.concatenate(pending) if len(pending) > 1 else pending[0]
+        while (k + 1) * slot_us <= until:
+            t1 = (k + 1) * slot_us
+            cut = int(np.searchsorted(buf["t"], t1, side="left"))
+            yield k * slot_us, t1, buf[:cut]
+            buf, k = buf[cut:], k + 1
+            if max_slots is not None and k >= max_slots:
+                return
+        pending = [buf]
+    buf = np.concatenate(pending) if pending else np.empty(0, EVENT_DTYPE)
+    while len(buf) and (max_slots is None or k < max_slots):
+        t1 = (k + 1) * slot_us
+        cut = int(np.searchsorted(buf["t"], t1, side="left"))
+        yield k * slot_us, t1, buf[:cut]
+        buf, k = buf[cut:], k + 1
+
+
+class SpikeStream:
+    """Read a replay's ``/snn`` (or ``/framehough``) rows slot by slot, in order.
+
+    Memory holds one HDF5 block (``block`` rows) plus the rows of one slot.
+    """
+
+    def __init__(self, replay_path: str | os.PathLike, group: str, *, block: int = 1 << 16):
+        self._h5 = h5py.File(replay_path, "r")
+        g = self._h5[group]
+        self._ds = {k: g[k] for k in ("t", "theta", "rho", "polarity")}
+        self._n = min(ds.shape[0] for ds in self._ds.values())
+        self._dtype = [(k, ds.dtype) for k, ds in self._ds.items()]
+        self._pos = 0
+        self._block = block
+        self._buf = np.empty(0, self._dtype)
+
+    def until(self, t_end: int) -> np.ndarray:
+        """The next rows with ``t < t_end`` (µs)."""
+        while self._pos < self._n and (not len(self._buf) or self._buf["t"][-1] < t_end):
+            stop = min(self._pos + self._block, self._n)
+            more = np.empty(stop - self._pos, self._dtype)
+            for k, ds in self._ds.items():
+                more[k] = ds[self._pos:stop]
+            self._buf = np.concatenate([self._buf, more])
+            self._pos = stop
+        cut = int(np.searchsorted(self._buf["t"], t_end, side="left"))
+        out, self._buf = self._buf[:cut], self._buf[cut:]
+        return out
+
+    def close(self) -> None:
+        self._h5.close()
+
+
+# --- computing: images and geometry --------------------------------------------------------
+
+def event_image(events: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The events of a slot as an RGB image: ON green, OFF red, black where none.
+
+    Parameters
+    ----------
+    events : (N,) structured ndarray of :data:`~eventkit.events.EVENT_DTYPE`
+    width, height : int
+        Sensor size, px.
+
+    Returns
+    -------
+    (height, width, 3) uint8 ndarray
+        A pixel with more ON than OFF events is ON-coloured, one with more OFF (or as many)
+        OFF-coloured.
+
+    Examples
+    --------
+    >>> from eventkit.events import make_events
+    >>> img = event_image(make_events([0, 1], [3, 5], [2, 2], [1, 0]), 8, 4)
+    >>> img[2, 3].tolist(), img[2, 5].tolist(), img[0, 0].tolist()
+    ([0, 220, 0], [230, 40, 40], [0, 0, 0])
+    """
+    idx = events["y"].astype(np.int64) * width + events["x"].astype(np.int64)
+    on = events["p"] != 0
+    n_on = np.bincount(idx[on], minlength=width * height)
+    n_off = np.bincount(idx[~on], minlength=width * height)
+    img = np.zeros((width * height, 3), np.uint8)
+    img[n_on > n_off] = _ON_RGB
+    img[(n_off >= n_on) & (n_off > 0)] = _OFF_RGB
+    return img.reshape(height, width, 3)
+
+
+def clip_lines(theta_deg, rho, width: int, height: int) -> np.ndarray:
+    """Segments of the Hough lines ``x sinθ + y cosθ = ρ`` inside the image, rerun coordinates.
+
+    Parameters
+    ----------
+    theta_deg, rho : (K,) array_like
+        Angles (deg) and distances (px) in the SNN's convention: ``x``, ``y`` pixel indices,
+        origin at the top-left pixel's centre.
+    width, height : int
+        Image size, px.
+
+    Returns
+    -------
+    (M, 2, 2) float64 ndarray
+        The two end points ``(x, y)`` of each line that crosses the image, clipped to its
+        border, in rerun's image coordinates (pixel ``i`` spans ``[i, i + 1]``, so 0.5 is
+        added). Lines that miss the image are left out (``M <= K``).
+    """
+    return _clip(theta_deg, rho, width, height)[0]
+
+
+def _clip(theta_deg, rho, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`clip_lines` and the mask of the lines kept."""
+    th = np.deg2rad(np.asarray(theta_deg, np.float64))
+    rho = np.asarray(rho, np.float64)
+    s, c = np.sin(th), np.cos(th)
+    p0 = np.stack([rho * s, rho * c], axis=-1)  # foot of the perpendicular from the origin
+    d = np.stack([c, -s], axis=-1)  # direction along the line
+    lo = np.full(th.shape, -np.inf)
+    hi = np.full(th.shape, np.inf)
+    ok = np.ones(th.shape, bool)
+    for axis, size in ((0, width), (1, height)):
+        a, b = -0.5, size - 0.5
+        da, pa = d[:, axis], p0[:, axis]
+        flat = np.abs(da) < 1e-12
+        ok &= ~flat | ((pa >= a) & (pa <= b))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = np.where(flat, -np.inf, (a - pa) / da)
+            t2 = np.where(flat, np.inf, (b - pa) / da)
+        lo = np.maximum(lo, np.minimum(t1, t2))
+        hi = np.minimum(hi, np.maximum(t1, t2))
+    ok &= hi > lo
+    ends = np.stack([p0 + lo[:, None] * d, p0 + hi[:, None] * d], axis=1)[ok]
+    return ends + 0.5, ok
+
+
+def slot_lines(spikes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct lines of a slot's spikes.
+
+    Returns
+    -------
+    lines : (K, 3) int64 ndarray
+        ``(theta, rho, polarity)``, sorted.
+    counts : (K,) int64 ndarray
+        Spikes of each line in the slot.
+    """
+    if not len(spikes):
+        return np.empty((0, 3), np.int64), np.empty(0, np.int64)
+    keys = np.stack([spikes["theta"], spikes["rho"], spikes["polarity"]], axis=1)
+    lines, counts = np.unique(keys.astype(np.int64), axis=0, return_counts=True)
+    return lines, counts
+
+
+def pole_lines(theta_deg: float, width_px: float, offset_px: float, row: float,
+               width: int, height: int) -> np.ndarray:
+    """The pole's two edges and centre line as image segments (see :func:`clip_lines`).
+
+    The centre line passes through ``(offset_px, row)`` at angle ``theta_deg``
+    (``ρ = l sinθ + row cosθ``); the edges lie ``width_px / 2`` either side of it.
+
+    Returns
+    -------
+    (M, 2, 2) float64 ndarray
+        Left edge, right edge, centre (those that cross the image; none when the
+        detection's column is undefined).
+    """
+    if not (np.isfinite(theta_deg) and np.isfinite(width_px) and np.isfinite(offset_px)):
+        return np.empty((0, 2, 2))
+    th = np.deg2rad(theta_deg)
+    rho_c = offset_px * np.sin(th) + row * np.cos(th)
+    half = width_px / 2
+    return clip_lines([theta_deg] * 3, [rho_c - half, rho_c + half, rho_c], width, height)
+
+
+def potential_image(v: np.ndarray, threshold: float) -> np.ndarray:
+    """The network's potentials as RGB: positive (ON) green, negative (OFF) red.
+
+    Parameters
+    ----------
+    v : (180, 180) float ndarray
+        :meth:`HoughSNN.potentials`: rows θ 0–179, columns ρ−1, paper units.
+    threshold : float
+        Firing threshold; ``|v| = threshold`` is full brightness (square-root scale, so
+        that weak potentials show).
+
+    Returns
+    -------
+    (180, 180, 3) uint8 ndarray
+
+    Examples
+    --------
+    >>> v = np.zeros((180, 180)); v[0, 0], v[0, 1] = 40.0, -10.0
+    >>> potential_image(v, 40.0)[0, :2].tolist()
+    [[0, 255, 0], [127, 0, 0]]
+    """
+    a = np.sqrt(np.clip(np.abs(v) / threshold, 0.0, 1.0))
+    level = (a * 255).astype(np.uint8)
+    img = np.zeros((*v.shape, 3), np.uint8)
+    img[..., 1] = np.where(v > 0, level, 0)
+    img[..., 0] = np.where(v < 0, level, 0)
+    return img
+
+
+def _finite(t_us: np.ndarray, values: np.ndarray, t_limit: int | None):
+    """Seconds and values where the value is finite (and ``t <= t_limit``)."""
+    values = np.asarray(values, np.float64)
+    keep = np.isfinite(values)
+    if t_limit is not None:
+        keep &= t_us <= t_limit
+    return t_us[keep] / 1e6, values[keep]
+
+
+def _series(replay: ReplayTables, world: WorldTables,
+            t_limit: int | None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Every scalar series to plot: ``{entity: (seconds, values)}`` (missing ones left out)."""
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    if replay.pole is not None:
+        out[ENTITY.width] = _finite(replay.pole["t"], replay.pole["width"], t_limit)
+        out[ENTITY.column] = _finite(replay.pole["t"], replay.pole["offset"], t_limit)
+    if replay.depth is not None:
+        out[ENTITY.depth_paper] = _finite(replay.depth["t"], replay.depth["distance"], t_limit)
+        out[ENTITY.depth_robust] = _finite(replay.depth["t"], replay.depth["distance_robust"],
+                                           t_limit)
+    if replay.control is not None:
+        out[ENTITY.command] = _finite(replay.control["t"], replay.control["command"], t_limit)
+    if world.online_control is not None:
+        oc = world.online_control
+        out[ENTITY.command_online] = _finite(oc["t"], oc["command"], t_limit)
+    truth = world.truth or {}
+    for entity, key in ((ENTITY.width_truth, "pole_width_px"),
+                        (ENTITY.column_truth, "pole_offset_px"),
+                        (ENTITY.depth_truth, "pole_depth")):
+        if key in truth:
+            out[entity] = _finite(truth["t"], truth[key], t_limit)
+    return {k: v for k, v in out.items() if len(v[0])}
+
+
+def _series_styles() -> dict[str, rr.SeriesLines]:
+    return {
+        ENTITY.width: rr.SeriesLines(names="detected", colors=_DETECTED_RGB),
+        ENTITY.width_truth: rr.SeriesLines(names="truth", colors=_TRUTH_RGB),
+        ENTITY.column: rr.SeriesLines(names="detected", colors=_DETECTED_RGB),
+        ENTITY.column_truth: rr.SeriesLines(names="truth", colors=_TRUTH_RGB),
+        ENTITY.depth_paper: rr.SeriesLines(names="paper (Eq. 4)", colors=_DETECTED_RGB),
+        ENTITY.depth_robust: rr.SeriesLines(names="robust", colors=_ROBUST_RGB),
+        ENTITY.depth_truth: rr.SeriesLines(names="truth", colors=_TRUTH_RGB),
+        ENTITY.command: rr.SeriesLines(names="replay", colors=_DETECTED_RGB,
+                                       interpolation_mode="StepAfter"),
+        ENTITY.command_online: rr.SeriesLines(names="online", colors=_ONLINE_RGB,
+                                              interpolation_mode="StepAfter"),
+    }
+
+
+def _body_index(truth_t: np.ndarray, t_us: int) -> int:
+    """Index of the last ground-truth sample at or before ``t_us`` (the first if none)."""
+    return max(int(np.searchsorted(truth_t, t_us, side="right")) - 1, 0)
+
+
+# --- logging -------------------------------------------------------------------------------
+
+def blueprint(*, world: bool, series: set[str]) -> rrb.Blueprint:
+    """The default layout: event image and potential map, the plots, the 3D world."""
+    plots = [rrb.TimeSeriesView(origin=origin, name=name)
+             for origin, name in (("plots/width", "pole width (px)"),
+                                  ("plots/column", "pole column l (px)"),
+                                  ("plots/depth", "depth (m)"),
+                                  ("plots/command", "command (−1 left, +1 right)"))
+             if any(s.startswith(origin + "/") for s in series)]
+    images = rrb.Vertical(
+        rrb.Spatial2DView(origin=ENTITY.event_image.split("/")[0], name="events, lines, pole"),
+        rrb.Spatial2DView(origin=ENTITY.snn_potential.split("/")[0],
+                          name="SNN potential (rows θ, columns ρ)"),
+    )
+    parts: list = [images]
+    if plots:
+        parts.append(rrb.Vertical(*plots))
+    if world:
+        parts.append(rrb.Spatial3DView(origin=ENTITY.world, name="world"))
+    return rrb.Blueprint(rrb.Horizontal(*parts), rrb.TimePanel(timeline=TIMELINE),
+                         collapse_panels=False)
+
+
+def log_static(rec: rr.RecordingStream, world: WorldTables, series: set[str]) -> None:
+    """Styles of the ``series`` present; the world frame, pole, distractors, head's path."""
+    for entity, style in _series_styles().items():
+        if entity in series:
+            rec.log(entity, style, static=True)
+    if world.truth is None and world.scene is None:
+        return
+    rec.log(ENTITY.world, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    scene = world.scene or {}
+    pole = scene.get("pole")
+    if isinstance(pole, dict) and {"x", "y"} <= pole.keys():
+        h, r = float(pole.get("height", 2.4)), float(pole.get("radius", 0.05))
+        rec.log(ENTITY.pole, rr.Cylinders3D(lengths=[h], radii=[r],
+                                            centers=[[pole["x"], pole["y"], h / 2]],
+                                            colors=[_POLE_RGB], labels=["pole"]), static=True)
+    boxes = [d for d in scene.get("distractors", ()) if d.get("kind") == "box"]
+    cylinders = [d for d in scene.get("distractors", ()) if d.get("kind") == "cylinder"]
+    if boxes:
+        rec.log(ENTITY.distractors + "/boxes", rr.Boxes3D(
+            centers=[[d["x"], d["y"], d["size"][2]] for d in boxes],
+            half_sizes=[d["size"] for d in boxes],
+            rotation_axis_angles=[rr.RotationAxisAngle(axis=(0, 0, 1),
+                                                       degrees=d.get("yaw_deg", 0.0))
+                                  for d in boxes],
+            colors=[[int(255 * c) for c in d.get("rgb", (0.5, 0.5, 0.5))] for d in boxes],
+            fill_mode="solid"), static=True)
+    if cylinders:
+        rec.log(ENTITY.distractors + "/cylinders", rr.Cylinders3D(
+            lengths=[2 * d["size"][2] for d in cylinders],
+            radii=[d["size"][0] for d in cylinders],
+            centers=[[d["x"], d["y"], d["size"][2]] for d in cylinders],
+            colors=[[int(255 * c) for c in d.get("rgb", (0.5, 0.5, 0.5))] for d in cylinders]),
+            static=True)
+    truth = world.truth or {}
+    if "camera_pos" in truth and len(truth["camera_pos"]):
+        rec.log(ENTITY.head_trajectory, rr.LineStrips3D([truth["camera_pos"]],
+                                                        colors=[_HEAD_RGB], radii=[0.004]),
+                static=True)
+
+
+def log_series(rec: rr.RecordingStream, series: dict[str, tuple[np.ndarray, np.ndarray]]):
+    """Each scalar series in one :meth:`~rerun.RecordingStream.send_columns` call."""
+    for entity, (seconds, values) in series.items():
+        rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=seconds)],
+                         columns=rr.Scalars.columns(scalars=values))
+
+
+def log_slot(rec: rr.RecordingStream, t_us: int, *, image: np.ndarray,
+             lines: np.ndarray | None, line_polarity: np.ndarray, pole: np.ndarray | None,
+             potential: np.ndarray | None, spikes_rc: np.ndarray | None,
+             spikes_polarity: np.ndarray, body: np.ndarray | None) -> None:
+    """Log one slot at ``t_us`` (its end): image, lines, pole, potentials, spikes, body.
+
+    ``lines``/``pole``: (M, 2, 2) segments from :func:`clip_lines`/:func:`pole_lines`;
+    ``spikes_rc``: (S, 2) points ``(ρ − 1, θ)`` on the potential map; ``body``: (16, 3).
+    None: the input has no such data, nothing is logged. An empty array clears the entity,
+    so that the viewer never shows the lines or pole of an earlier slot.
+    """
+    rec.set_time(TIMELINE, duration=t_us / 1e6)
+    rec.log(ENTITY.event_image, rr.Image(image))
+    if lines is not None:
+        if len(lines):
+            colors = np.array([_LINE_RGBA[1 if p > 0 else -1] for p in line_polarity], np.uint8)
+            rec.log(ENTITY.event_lines, rr.LineStrips2D(lines, colors=colors, radii=0.25,
+                                                        draw_order=20.0))
+        else:
+            rec.log(ENTITY.event_lines, rr.Clear(recursive=False))
+    if pole is not None:
+        if len(pole):
+            rec.log(ENTITY.event_pole, rr.LineStrips2D(pole, colors=[_POLE_RGB], radii=0.6,
+                                                       draw_order=30.0))
+        else:
+            rec.log(ENTITY.event_pole, rr.Clear(recursive=False))
+    if potential is not None:
+        rec.log(ENTITY.snn_potential, rr.Image(potential))
+    if spikes_rc is not None:
+        if len(spikes_rc):
+            colors = np.where(spikes_polarity[:, None] > 0, np.array(_ON_RGB)[None],
+                              np.array(_OFF_RGB)[None]).astype(np.uint8)
+            rec.log(ENTITY.snn_spikes, rr.Points2D(spikes_rc + 0.5, colors=colors, radii=1.5,
+                                                   draw_order=20.0))
+        else:
+            rec.log(ENTITY.snn_spikes, rr.Clear(recursive=False))
+    if body is not None:
+        colors = np.tile(np.array(_BODY_RGB, np.uint8), (len(body), 1))
+        colors[0] = _HEAD_RGB
+        rec.log(ENTITY.body, rr.LineStrips3D([body], colors=[_BODY_RGB], radii=[0.008]),
+                rr.Points3D(body, colors=colors, radii=_MODULE_RADIUS_M))
+
+
+# --- the writer ----------------------------------------------------------------------------
+
+def _check_rrd_path(rrd_path: Path, force: bool) -> None:
+    if rrd_path.suffix != ".rrd":
+        raise EventkitError(f"{rrd_path}: a rerun file name must end in .rrd")
+    if rrd_path.is_dir():
+        raise OutputExistsError(f"{rrd_path}: is a directory; give a file name ending in .rrd")
+    if rrd_path.exists() and not force:
+        raise OutputExistsError(f"{rrd_path}: exists; pass --force to overwrite it")
+    folder = rrd_path.parent
+    if not folder.is_dir():
+        raise EventkitError(f"{rrd_path}: folder {folder} does not exist; create it first")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise EventkitError(f"{rrd_path}: folder {folder} is not writable")
+
+
+def write_rrd(recording_path: str | os.PathLike, replay_path: str | os.PathLike,
+              rrd_path: str | os.PathLike, *, slot_ms: float | None = None,
+              max_slots: int | None = None, force: bool = False) -> Path:
+    """Write a recording and its replay as a rerun ``.rrd`` file (see docs/rerun.md).
+
+    Parameters
+    ----------
+    recording_path : path-like
+        The eventkit recording the replay was made from, or the importable file it was
+        replayed from directly (an ``.aedat``, ``.raw``, ...; then there is no ground truth).
+    replay_path : path-like
+        Its ``eventkit replay`` output; groups it lacks (``/depth``, ``/control``) are not
+        logged.
+    rrd_path : path-like
+        Output file, ending in ``.rrd``; written as ``<rrd_path>.partial`` and renamed at
+        the end, so no half-written file carries the final name.
+    slot_ms : float, optional
+        Length of a slot, ms: one event image, line set, pole and potential map per slot.
+        Default: the replay's pole slot (``pole.slot_ms``, 50 ms), so that each slot shows
+        the pole detected from exactly its spikes.
+    max_slots : int, optional
+        Log only the first ``max_slots`` slots (series are cut at the same time).
+    force : bool
+        Overwrite an existing ``rrd_path``.
+
+    Returns
+    -------
+    Path
+        ``rrd_path``.
+
+    Raises
+    ------
+    EventkitError
+        A missing or unreadable input, a replay of another sensor size, a bad output path;
+        nothing is left under the output name or the temporary one.
+
+    Notes
+    -----
+    Each slot ``[t0, t1)`` is logged at ``sim_time = t1`` (s): the pole detector's output
+    time. The potential map is the network re-run over the events (with the replay's SNN
+    configuration) and read at ``t1``; its spikes equal the replay's ``/snn``.
+    """
+    rrd_path = Path(rrd_path)
+    recording_path = Path(recording_path)
+    _check_rrd_path(rrd_path, force)
+    replay = read_replay(replay_path)
+    world = read_world(recording_path)
+    slot_ms = replay.slot_ms if slot_ms is None else slot_ms
+    slot_us = int(round(float(slot_ms) * 1000))
+    if slot_us < 1:
+        raise EventkitError(f"slot_ms={slot_ms!r}: must be at least 0.001 ms")
+    if max_slots is not None and (isinstance(max_slots, bool) or int(max_slots) < 1):
+        raise EventkitError(f"max_slots={max_slots!r}: must be a positive integer")
+    t_limit = None if max_slots is None else int(max_slots) * slot_us
+    series = _series(replay, world, t_limit)
+
+    tmp = partial_path(rrd_path)
+    rec = rr.RecordingStream("eventkit", send_properties=True)
+    rec.set_log_time_enabled(False)  # wall-clock logging time means nothing here: one timeline
+    rec.set_log_tick_enabled(False)
+    rec.save(tmp, default_blueprint=blueprint(world=world.truth is not None,
+                                              series=set(series)))
+    ok = False
+    try:
+        rec.send_recording_name(recording_path.name)
+        log_static(rec, world, set(series))
+        log_series(rec, series)
+        _log_slots(rec, recording_path, replay, world, slot_us, max_slots)
+        rec.flush()
+        ok = True
+    finally:
+        rec.disconnect()
+        if ok:
+            os.replace(tmp, rrd_path)
+        else:
+            tmp.unlink(missing_ok=True)
+    return rrd_path
+
+
+def _log_slots(rec, recording_path, replay: ReplayTables, world: WorldTables,
+               slot_us: int, max_slots: int | None) -> None:
+    """Read, compute and log slot by slot (memory: one slot of events and of spikes)."""
+    width, height = replay.width, replay.height
+    snn = HoughSNN(replay.snn, width=width, height=height)
+    spikes = SpikeStream(replay.path, replay.line_group) if replay.line_group else None
+    truth = world.truth or {}
+    body_t = truth["t"] if len(truth.get("body_pos", ())) else None
+    poles = replay.pole
+    no_spikes = np.empty(0, [("t", "<i8"), ("theta", "<i2"), ("rho", "<i2"),
+                             ("polarity", "i1")])
+    warned = False
+    try:
+        for t0, t1, events in iter_slots(recording_path, slot_us, max_slots=max_slots,
+                                         width=width, height=height):
+            own = snn.process(events)
+            slot_spikes = spikes.until(t1) if spikes is not None else no_spikes
+            if replay.line_group == "snn" and len(own) != len(slot_spikes) and not warned:
+                warnings.warn(
+                    f"{replay.path}: /snn has {len(slot_spikes)} spikes in the slot ending at "
+                    f"{t1} us, the network re-run for the potential map {len(own)}; the replay "
+                    "was not made from this recording (or with another SNN configuration)",
+                    stacklevel=3)
+                warned = True
+            keys, _ = slot_lines(slot_spikes)
+            lines, kept = _clip(keys[:, 0], keys[:, 1], width, height)
+            pole = None
+            if poles is not None:
+                pole = np.empty((0, 2, 2))
+                hit = np.flatnonzero((poles["t"] > t0) & (poles["t"] <= t1))
+                if len(hit):
+                    p = poles[hit[-1]]
+                    pole = pole_lines(float(p["theta"]), float(p["width"]),
+                                      float(p["offset"]), replay.pole_row, width, height)
+            on_map = None
+            if replay.line_group == "snn":
+                on_map = np.stack([slot_spikes["rho"] - 1.0, slot_spikes["theta"] * 1.0], axis=1)
+            log_slot(
+                rec, t1, image=event_image(events, width, height),
+                lines=lines if spikes is not None else None, line_polarity=keys[kept, 2],
+                pole=pole, potential=potential_image(snn.potentials(t1), replay.snn.threshold),
+                spikes_rc=on_map, spikes_polarity=slot_spikes["polarity"],
+                body=truth["body_pos"][_body_index(body_t, t1)] if body_t is not None else None,
+            )
+    finally:
+        if spikes is not None:
+            spikes.close()
+
+
+# --- the viewer ----------------------------------------------------------------------------
+
+_DISPLAY_VARS = ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")
+
+
+def viewer_command(rrd_path: str | os.PathLike, *, web: bool = False) -> list[str]:
+    """The command line that opens ``rrd_path`` in the rerun viewer.
+
+    The ``rerun`` executable that rerun-sdk installs beside the interpreter, else one on
+    ``PATH``, else ``python -m rerun``. ``web``: serve the web viewer over HTTP
+    (``--web-viewer``) instead of opening a native window.
+    """
+    exe = Path(sys.executable).with_name("rerun.exe" if os.name == "nt" else "rerun")
+    if exe.is_file():
+        cmd = [str(exe)]
+    elif shutil.which("rerun"):
+        cmd = [shutil.which("rerun")]
+    else:
+        cmd = [sys.executable, "-m", "rerun"]
+    return [*cmd, *(["--web-viewer"] if web else []), str(rrd_path)]
+
+
+def _no_display() -> bool:
+    """True on Linux/BSD without an X11 or Wayland display (macOS and Windows always have one)."""
+    if sys.platform == "darwin" or os.name == "nt":
+        return False
+    return not any(os.environ.get(k) for k in _DISPLAY_VARS)
+
+
+def view(rrd_path: str | os.PathLike, *, web: bool = False) -> None:
+    """Open an ``.rrd`` file in the rerun viewer and wait until it is closed.
+
+    Parameters
+    ----------
+    rrd_path : path-like
+        A file written by :func:`write_rrd`.
+    web : bool
+        Serve the web viewer over HTTP (``rerun --web-viewer``; the address is printed) and
+        open no window: works on a machine without a display. Stop it with Ctrl-C.
+
+    Raises
+    ------
+    EventkitError
+        The file does not exist; no display is available for the native viewer (Linux with
+        neither ``DISPLAY`` nor ``WAYLAND_DISPLAY`` set); the viewer cannot be started or
+        exits with an error (its last message is quoted). The viewer's own messages are
+        passed through to stderr.
+    """
+    path = Path(rrd_path)
+    if not path.is_file():
+        raise EventkitError(f"{path}: no such file; write it first with write_rrd")
+    if not web and _no_display():
+        raise EventkitError(
+            f"{path}: cannot open the rerun viewer: no display (neither DISPLAY nor "
+            f"WAYLAND_DISPLAY is set); view it with the web viewer (rerun --web-viewer "
+            f"{path}) or copy it to a machine with a display and run `rerun {path.name}`")
+    cmd = viewer_command(path, web=web)
+    try:
+        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, errors="replace")
+    except OSError as e:
+        raise EventkitError(f"{path}: cannot start the rerun viewer ({cmd[0]}): {e}; "
+                            "install it with pip install 'rerun-sdk==0.41.*'") from e
+    last = ""
+    try:
+        for line in proc.stderr:
+            sys.stderr.write(line)
+            last = line.strip() or last
+        rc = proc.wait()
+    except KeyboardInterrupt:
+        proc.terminate()
+        proc.wait()
+        return
+    if rc != 0:
+        raise EventkitError(f"{path}: the rerun viewer exited with status {rc}: {last}")
