@@ -132,7 +132,7 @@ def _cmd_record(args) -> int:
 
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="measure throughput (see docs/performance.md)")
-    p.add_argument("which", choices=("io", "snn", "dvs", "record", "all"))
+    p.add_argument("which", choices=("io", "snn", "dvs", "record", "replay", "all"))
     p.add_argument("--events", type=int, help="size of the generated stream")
     p.add_argument("--json", action="store_true", help="print rows as JSON lines")
     p.set_defaults(func=_cmd_bench)

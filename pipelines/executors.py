@@ -68,7 +68,11 @@ def run_serial(tasks: Sequence[Task], bar) -> list[TaskResult]:
 
 
 def _pool(workers: int | None) -> cf.ProcessPoolExecutor:
-    ctx = multiprocessing.get_context("spawn")  # no inherited locks or open HDF5 files
+    # forkserver: workers fork from a clean server that imported the pipeline once, so they
+    # start in milliseconds (spawn re-imports numpy, numba, h5py in each worker: ~1 s) and
+    # inherit no locks, threads or open HDF5 files from this process
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["pipelines.batch", "eventkit.snn", "eventkit.pole"])
     return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
 
 

@@ -37,6 +37,10 @@ def run_benchmarks(which: str, *, n_events: int | None = None) -> list[dict]:
         from recorders import bench as record_bench  # MuJoCo: imported only when asked
 
         rows += record_bench.run()
+    if which in ("replay", "all"):
+        from pipelines import bench as replay_bench
+
+        rows += replay_bench.run()
     for row in rows:
         row["machine"] = machine()
     return rows
