@@ -728,16 +728,9 @@ def _save(fig: Figure, path: Path, metadata: dict[str, str]) -> None:
 
 
 def _open_replay(replay_path: Path, recording_path: Path):
-    if not replay_path.exists():
-        raise EventkitError(f"{replay_path}: no such replay file")
-    try:
-        h5 = h5py.File(replay_path, "r")
-    except OSError as e:
-        raise EventkitError(f"{replay_path}: not a readable HDF5 file ({e})") from e
-    if "stage" not in h5.attrs:
-        h5.close()
-        raise EventkitError(f"{replay_path}: not an eventkit replay (no 'stage' attribute); "
-                            "make one with `eventkit replay RECORDING --stage control`")
+    from pipelines.replay import open_replay
+
+    h5 = open_replay(replay_path)
     source = h5.attrs.get("input")
     if source is not None and Path(str(source)).name != recording_path.name:
         warnings.warn(f"{replay_path}: replays {source}, not {recording_path}",

@@ -364,14 +364,10 @@ def recording_metrics(recording_path: str | os.PathLike,
         width = rec.width
 
     if replay_path is not None:
+        from pipelines.replay import open_replay
+
         replay_path = Path(replay_path)
-        if not replay_path.exists():
-            raise EventkitError(f"{replay_path}: no such replay file; run eventkit replay")
-        try:
-            f = h5py.File(replay_path, "r")
-        except OSError as e:
-            raise EventkitError(f"{replay_path}: not a readable HDF5 file ({e})") from e
-        with f:
+        with open_replay(replay_path) as f:
             made_from = Path(str(_py(f.attrs.get("input", "")))).name
             if made_from and made_from != recording_path.name:
                 raise EventkitError(

@@ -13,12 +13,13 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 from tqdm import tqdm
 
 from eventkit._version import __version__
 from eventkit.config import apply_overrides, dumps, from_jsonable
-from eventkit.errors import ConfigError, EventkitError
+from eventkit.errors import ConfigError, CorruptFileError, EventkitError
 from eventkit.h5out import H5Output
 from eventkit.importers import detect_format, open_source
 from eventkit.perception import GROUP_DTYPES, Perception, default_configs
@@ -110,6 +111,22 @@ FFT analysis of the head's trajectory, from ground truth) is not part of the eve
 
 _CHAIN_STAGE = {"snn": "snn", "pole": "pole", "depth": "depth", "headmotion": "depth",
                 "control": "control", "all": "control"}
+
+
+def open_replay(path: str | os.PathLike) -> h5py.File:
+    """Open a ``<name>.replay.h5`` for reading, or say in one line why it is not one."""
+    path = Path(path)
+    if not path.is_file():
+        raise EventkitError(f"{path}: no such replay file; make one with `eventkit replay`")
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError as e:
+        raise CorruptFileError(f"{path}: not a readable HDF5 file ({e})") from e
+    if "stage" not in h5.attrs or "sensor_width" not in h5.attrs:
+        h5.close()
+        raise EventkitError(f"{path}: not an eventkit replay (no 'stage' attribute); make one "
+                            "with `eventkit replay RECORDING --stage control`")
+    return h5
 
 
 def runs_headmotion(stage: str) -> bool:

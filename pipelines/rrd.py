@@ -198,19 +198,11 @@ def read_replay(replay_path: str | os.PathLike) -> ReplayTables:
     EventkitError
         The file is missing, not HDF5, or not a replay (no ``sensor_width`` attribute).
     """
+    from pipelines.replay import open_replay
+
     path = Path(replay_path)
-    if not path.is_file():
-        raise EventkitError(f"{path}: no such replay file; run `eventkit replay` first")
-    try:
-        h5 = h5py.File(path, "r")
-    except OSError as e:
-        raise CorruptFileError(f"{path}: not a readable HDF5 file ({e})") from e
-    with h5:
+    with open_replay(path) as h5:
         attrs = h5.attrs
-        if "sensor_width" not in attrs or "sensor_height" not in attrs:
-            raise EventkitError(
-                f"{path}: not an eventkit replay (no sensor_width/sensor_height attributes); "
-                "give the output of `eventkit replay`")
         width, height = int(attrs["sensor_width"]), int(attrs["sensor_height"])
         try:
             stored = json.loads(attrs.get("config", "{}"))
