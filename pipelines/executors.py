@@ -72,7 +72,7 @@ def _pool(workers: int | None) -> cf.ProcessPoolExecutor:
     # start in milliseconds (spawn re-imports numpy, numba, h5py in each worker: ~1 s) and
     # inherit no locks, threads or open HDF5 files from this process
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["pipelines.batch", "eventkit.snn", "eventkit.pole"])
+    ctx.set_forkserver_preload(["pipelines.warmup"])
     return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
 
 
