@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from eventkit.camera import Camera
@@ -331,6 +332,88 @@ centred sums ``s_tt = Σ(t − t̄)²`` (µs²) and ``s_tr = Σ(t − t̄)(ρ �
 the drift of ``ρ`` over the slot is estimated."""
 
 
+def cluster_lines(theta, rho, wt, rt, rr, min_support, max_lines) -> np.ndarray:
+    """Greedy non-maximum suppression in (θ, ρ): each spike's line number, or −1.
+
+    The plain NumPy reference of :func:`_cluster_kernel` (same arguments, same result).
+    """
+    labels = np.full(theta.size, -1, np.int64)
+    if not theta.size:
+        return labels
+    r0 = int(rho.min())
+    h = np.zeros((180, int(rho.max()) - r0 + 1), np.float64)
+    np.add.at(h, (theta, rho - r0), wt)
+    box = _box_sum(h, rt, rr)
+    for line in range(max_lines):
+        k = int(np.argmax(box))
+        if box.flat[k] < min_support:
+            break
+        tk, rk = divmod(k, h.shape[1])
+        member = ((labels < 0) & (np.abs(theta - tk) <= rt) & (np.abs(rho - r0 - rk) <= rr))
+        if not member.any():  # only round-off left in the histogram
+            break
+        labels[member] = line
+        np.add.at(h, (theta[member], rho[member] - r0), -wt[member])
+        # the removed spikes lie within the window around (tk, rk): only box cells within
+        # twice the radii of it change
+        rows = slice(max(tk - 2 * rt, 0), min(tk + 2 * rt + 1, h.shape[0]))
+        cols = slice(max(rk - 2 * rr, 0), min(rk + 2 * rr + 1, h.shape[1]))
+        box[rows, cols] = _box_region(h, rt, rr, rows, cols)
+    return labels
+
+
+@numba.njit(cache=True)
+def _cluster_kernel(theta, rho, wt, rt, rr, min_support, max_lines):
+    n = theta.size
+    labels = np.full(n, -1, np.int64)
+    r0 = rho.min()
+    n0, n1 = 180, rho.max() - r0 + 1
+    h = np.zeros((n0, n1))
+    for i in range(n):
+        h[theta[i], rho[i] - r0] += wt[i]
+    # integral image, then window sums: exact for integer weights, like the reference's
+    c = np.zeros((n0 + 1, n1 + 1))
+    for a in range(n0):
+        for b in range(n1):
+            c[a + 1, b + 1] = h[a, b] + c[a, b + 1] + c[a + 1, b] - c[a, b]
+    box = np.empty((n0, n1))
+    for a in range(n0):
+        a0, a1 = max(a - rt, 0), min(a + rt + 1, n0)
+        for b in range(n1):
+            b0, b1 = max(b - rr, 0), min(b + rr + 1, n1)
+            box[a, b] = c[a1, b1] - c[a0, b1] - c[a1, b0] + c[a0, b0]
+    for line in range(max_lines):
+        best, tk, rk = -np.inf, 0, 0
+        for a in range(n0):  # first maximum in row-major order, as np.argmax
+            for b in range(n1):
+                if box[a, b] > best:
+                    best, tk, rk = box[a, b], a, b
+        if best < min_support:
+            break
+        found = False
+        for i in range(n):
+            if (labels[i] < 0 and abs(theta[i] - tk) <= rt
+                    and abs(rho[i] - r0 - rk) <= rr):
+                labels[i] = line
+                h[theta[i], rho[i] - r0] -= wt[i]
+                found = True
+        if not found:
+            break
+        for a in range(max(tk - 2 * rt, 0), min(tk + 2 * rt + 1, n0)):
+            for b in range(max(rk - 2 * rr, 0), min(rk + 2 * rr + 1, n1)):
+                _box_cell(h, box, a, b, rt, rr)
+    return labels
+
+
+@numba.njit(cache=True)
+def _box_cell(h, box, a, b, rt, rr):
+    total = 0.0
+    for i in range(max(a - rt, 0), min(a + rt + 1, h.shape[0])):
+        for j in range(max(b - rr, 0), min(b + rr + 1, h.shape[1])):
+            total += h[i, j]
+    box[a, b] = total
+
+
 def extract_lines(theta, rho, t=None, weight=None, *, cluster_dtheta_deg=3,
                   cluster_drho_px=3, min_support=2, max_lines=8):
     """Group one polarity's spikes into lines by greedy non-maximum suppression.
@@ -366,36 +449,20 @@ def extract_lines(theta, rho, t=None, weight=None, *, cluster_dtheta_deg=3,
     rho = np.asarray(rho, np.int64)
     tt = np.zeros(theta.size) if t is None else np.asarray(t, np.float64)
     wt = np.ones(theta.size) if weight is None else np.asarray(weight, np.float64)
+    args = (theta, rho, wt, cluster_dtheta_deg, cluster_drho_px, float(min_support),
+            max_lines)
+    # the kernel's box sums are exact, hence equal to the reference's, for integer weights
+    exact = bool(np.all(wt == np.round(wt)) and np.all(np.abs(wt) < 2**40))
+    labels = _cluster_kernel(*args) if (exact and theta.size) else cluster_lines(*args)
     out = []
-    if theta.size:
-        r0 = int(rho.min())
-        h = np.zeros((180, int(rho.max()) - r0 + 1), np.float64)
-        np.add.at(h, (theta, rho - r0), wt)
-        free = np.ones(theta.size, bool)
-        rt, rr = cluster_dtheta_deg, cluster_drho_px
-        box = _box_sum(h, rt, rr)
-        for _ in range(max_lines):
-            k = int(np.argmax(box))
-            if box.flat[k] < min_support:
-                break
-            tk, rk = divmod(k, h.shape[1])
-            member = (free & (np.abs(theta - tk) <= cluster_dtheta_deg)
-                      & (np.abs(rho - r0 - rk) <= cluster_drho_px))
-            if not member.any():  # only round-off left in the histogram
-                break
-            free &= ~member
-            np.add.at(h, (theta[member], rho[member] - r0), -wt[member])
-            # the removed spikes lie within the window around (tk, rk): only box cells
-            # within twice the radii of it change
-            rows = slice(max(tk - 2 * rt, 0), min(tk + 2 * rt + 1, h.shape[0]))
-            cols = slice(max(rk - 2 * rr, 0), min(rk + 2 * rr + 1, h.shape[1]))
-            box[rows, cols] = _box_region(h, rt, rr, rows, cols)
-            r, tm, w = rho[member].astype(np.float64), tt[member], wt[member]
-            sw = w.sum()
-            rm, tmm = (w @ r) / sw, (w @ tm) / sw
-            dt = tm - tmm
-            out.append(((w @ theta[member]) / sw, rm, sw, tmm, float(w @ (dt * dt)),
-                        float(w @ (dt * (r - rm)))))
+    for k in range(int(labels.max()) + 1 if labels.size else 0):
+        member = labels == k
+        r, tm, w = rho[member].astype(np.float64), tt[member], wt[member]
+        sw = w.sum()
+        rm, tmm = (w @ r) / sw, (w @ tm) / sw
+        dt = tm - tmm
+        out.append(((w @ theta[member]) / sw, rm, sw, tmm, float(w @ (dt * dt)),
+                    float(w @ (dt * (r - rm)))))
     return np.array(out, dtype=LINE_DTYPE)
 
 

@@ -331,3 +331,19 @@ def test_real_pen_sweep(shared_data):
         err.append(abs(float(found[k]["offset"]) - float(np.median(e["x"]))))
         assert 2 <= found[k]["width"] <= 10
     assert np.median(err) <= 3.0
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_cluster_kernel_equals_the_numpy_reference(seed):
+    """The numba clustering gives the reference's labels, line for line, on random slots."""
+    from eventkit.pole import _cluster_kernel, cluster_lines
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 400))
+    # a few dense lines plus scattered spikes, integer weights (spikes 1, frame votes > 1)
+    theta = np.concatenate([rng.integers(0, 180, n), np.full(n // 2, rng.integers(0, 180))])
+    rho = np.concatenate([rng.integers(1, 181, n), np.full(n // 2, rng.integers(1, 181))])
+    weight = rng.integers(1, 4 if seed % 2 else 2, theta.size).astype(np.float64)
+    for rt, rr, support, lines in ((3, 3, 2.0, 8), (1, 2, 3.0, 16), (0, 0, 1.0, 4)):
+        args = (theta.astype(np.int64), rho.astype(np.int64), weight, rt, rr, support, lines)
+        np.testing.assert_array_equal(_cluster_kernel(*args), cluster_lines(*args))
