@@ -24,12 +24,8 @@ _MEMORY_PROBE = textwrap.dedent("""
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) * 1024
 
-    import numpy as np
-    from eventkit.snn import HoughSNN
-    from eventkit.synthetic import pole_pair
+    import pipelines.warmup  # noqa: F401 - imports and numba's kernels are the process's
 
-    # imports and numba's compiled kernels are the process's, not the replay's
-    HoughSNN().process(pole_pair(64, 8, n_events=2000, duration_us=50_000, rng=0))
     base, peak, done = rss(), [0], threading.Event()
 
     def sample():
@@ -38,17 +34,21 @@ _MEMORY_PROBE = textwrap.dedent("""
             time.sleep(0.01)
 
     threading.Thread(target=sample, daemon=True).start()
-    start = time.perf_counter()
-    r = replay_file(sys.argv[1], stage=sys.argv[2], out=sys.argv[3], progress=False)
-    seconds = time.perf_counter() - start
+    times = []
+    for _ in range(int(sys.argv[4])):  # the first pays lazy imports (scipy, ...)
+        start = time.perf_counter()
+        r = replay_file(sys.argv[1], stage=sys.argv[2], out=sys.argv[3], progress=False,
+                        force=True)
+        times.append(time.perf_counter() - start)
     done.set()
-    print(json.dumps({"events": r.events, "seconds": seconds, "duration_s": r.duration_s,
-                      "peak_rss_increase": peak[0]}))
+    print(json.dumps({"events": r.events, "first": times[0], "seconds": min(times),
+                      "duration_s": r.duration_s, "peak_rss_increase": peak[0]}))
 """)
 
 
-def _replay_memory(path: Path, stage: str, out: Path) -> dict:
-    proc = subprocess.run([sys.executable, "-c", _MEMORY_PROBE, str(path), stage, str(out)],
+def _replay_memory(path: Path, stage: str, out: Path, repeats: int = 1) -> dict:
+    proc = subprocess.run([sys.executable, "-c", _MEMORY_PROBE, str(path), stage, str(out),
+                           str(repeats)],
                           capture_output=True, text=True, check=True)
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -75,10 +75,11 @@ def run(duration_s: float = 60.0, *, copies: int = 4, large_events: int = 50_000
         suite = tmp / "suite"
         suite.mkdir()
         _record(suite / "case2-0.h5", duration_s)
-        one = _replay_memory(suite / "case2-0.h5", "all", tmp / "one.replay.h5")
+        one = _replay_memory(suite / "case2-0.h5", "all", tmp / "one.replay.h5", repeats=3)
         size = (suite / "case2-0.h5").stat().st_size
         rows.append({"benchmark": "replay", "measure": f"paper case 2, {duration_s:.0f} s, "
-                     "--stage all", "events": one["events"], "seconds": one["seconds"],
+                     "--stage all (best of 3)", "events": one["events"],
+                     "seconds": one["seconds"], "first_run_seconds": one["first"],
                      "real_time_factor": one["duration_s"] / one["seconds"],
                      "peak_rss_increase_bytes": one["peak_rss_increase"], "file_bytes": size})
         for k in range(1, copies):
