@@ -25,7 +25,11 @@ class Stage(Protocol):
         """Return to the state of a freshly built stage."""
 
     def process(self, chunk: np.ndarray) -> np.ndarray:
-        """Consume one chunk of input, return the outputs it completes."""
+        """Consume one chunk of input, return the outputs it completes.
+
+        Stages that group their input into time slots (pole, frame baseline) also take
+        ``until=t``: the stream is complete before ``t`` µs, so slots ending by then close.
+        """
 
     def finish(self) -> np.ndarray:
         """Signal the end of the stream, return whatever outputs were still pending."""
