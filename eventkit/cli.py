@@ -135,6 +135,8 @@ def _add_bench(sub) -> None:
     p.add_argument("which", choices=("io", "snn", "dvs", "record", "replay", "all"))
     p.add_argument("--events", type=int, help="size of the generated stream")
     p.add_argument("--json", action="store_true", help="print rows as JSON lines")
+    p.add_argument("--markdown", action="store_true",
+                   help="print one summary table in Markdown (docs/performance.md)")
     p.set_defaults(func=_cmd_bench)
 
 
@@ -142,6 +144,11 @@ def _cmd_bench(args) -> int:
     from eventkit.benchmarks import run_benchmarks
 
     rows = run_benchmarks(args.which, n_events=args.events)
+    if args.markdown:
+        from eventkit.benchmarks import summary_markdown
+
+        print(summary_markdown(rows))
+        return 0
     if args.json:
         for row in rows:
             print(json.dumps(row))

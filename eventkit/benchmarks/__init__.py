@@ -44,3 +44,37 @@ def run_benchmarks(which: str, *, n_events: int | None = None) -> list[dict]:
     for row in rows:
         row["machine"] = machine()
     return rows
+
+
+def _summary_line(row: dict) -> tuple[str, str] | None:
+    """(what, measured) for one benchmark row, or None for rows the summary leaves out."""
+    b = row["benchmark"]
+    if b == "io":
+        return f"I/O: {row['measure']}", f"{row['events_per_s'] / 1e6:.1f} M events/s"
+    if b == "snn":
+        return (f"Hough: {row['implementation']}",
+                f"{row['events_per_s'] / 1e6:.3g} M events/s "
+                f"({row['speedup_vs_reference']:.0f}x the reference)")
+    if b == "dvs":
+        return f"DVS emulator, {row['preset']}", f"{row['frames_per_s']:.0f} frames/s"
+    if b == "record":
+        return (f"recorder, paper case 2, DVS {row['dvs']}",
+                f"{row['real_time_factor']:.2f}x real time")
+    if b == "replay" and "real_time_factor" in row and row.get("real_time_factor"):
+        return f"replay: {row['measure']}", f"{row['real_time_factor']:.1f}x real time"
+    if b == "replay" and "speedup_vs_serial" in row:
+        return (f"replay: {row['measure']} ({row['workers']} worker(s))",
+                f"{row['seconds']:.2f} s, {row['speedup_vs_serial']:.2f}x serial")
+    return None
+
+
+def summary_markdown(rows: list[dict]) -> str:
+    """One Markdown table of every benchmark of a run, for docs/performance.md."""
+    lines = ["| benchmark | measured |", "| --- | ---: |"]
+    for row in rows:
+        item = _summary_line(row)
+        if item is not None:
+            lines.append(f"| {item[0]} | {item[1]} |")
+    if rows:
+        lines.append(f"\nMachine: {rows[0]['machine']}.")
+    return "\n".join(lines)
