@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
+import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -67,13 +68,23 @@ def run_serial(tasks: Sequence[Task], bar) -> list[TaskResult]:
     return out
 
 
-def _pool(workers: int | None) -> cf.ProcessPoolExecutor:
-    # forkserver: workers fork from a clean server that imported the pipeline once, so they
-    # start in milliseconds (spawn re-imports numpy, numba, h5py in each worker: ~1 s) and
-    # inherit no locks, threads or open HDF5 files from this process
+class _Bar(tqdm):
+    monitor_interval = 0  # no monitor thread: this process must stay single-threaded to fork
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    """``fork`` while this process has one thread (workers start at once, with everything
+    imported); else ``forkserver``, whose workers fork from a clean server that imported the
+    pipeline once (fork next to other threads can inherit a lock held by one of them)."""
+    if threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("fork")
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["pipelines.warmup"])
-    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    return ctx
+
+
+def _pool(workers: int | None) -> cf.ProcessPoolExecutor:
+    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context())
 
 
 def run_processes(tasks: Sequence[Task], workers: int | None, bar) -> list[TaskResult]:
@@ -145,7 +156,7 @@ def run_tasks(tasks: Sequence[Task], *, executor: str = "serial", workers: int |
         raise EventkitError(f"--workers {workers}: must be at least 1")
     if scheduler is not None and executor != "dask":
         raise EventkitError("--scheduler needs --executor dask")
-    with tqdm(total=len(tasks), desc=desc, unit="task",
+    with _Bar(total=len(tasks), desc=desc, unit="task",
               disable=None if progress is None else not progress) as bar:
         if executor == "serial":
             return run_serial(tasks, bar)
