@@ -22,6 +22,10 @@ from eventkit.errors import ConfigError, EventkitError
 from pipelines.executors import Task, run_tasks
 from pipelines.replay import output_path, replay_file
 
+PRELOAD = ("pipelines.warmup", "pipelines.headmotion", "pipelines.metrics")
+"""What a replay worker needs: the pipeline with numba's kernels loaded, and the modules
+replay imports lazily (the head-motion fit pulls in scipy)."""
+
 
 def _complete(path: Path) -> bool:
     try:
@@ -92,7 +96,7 @@ def replay_many(paths: Sequence[str], *, stage: str = "pole", out: str | None = 
                                         "progress": progress if one_serial else False})
              for p in paths]
     results = run_tasks(tasks, executor=executor, workers=workers, scheduler=scheduler,
-                        progress=progress, desc="replay")
+                        progress=progress, desc="replay", preload=PRELOAD)
     return _table(results)
 
 
@@ -149,7 +153,7 @@ def sweep(folder: str | Path, grid: Sequence[str], *, out: str | Path | None = N
                                "resume": resume, "many": True}))
             params.append(combo)
     results = run_tasks(tasks, executor=executor, workers=workers, scheduler=scheduler,
-                        progress=progress, desc="sweep")
+                        progress=progress, desc="sweep", preload=PRELOAD)
     return _table(results, params)
 
 

@@ -13,7 +13,6 @@ from pathlib import Path
 
 from eventkit.benchmarks.io import generated_stream
 from eventkit.recording import RecordingWriter
-from pipelines.batch import replay_many
 
 _MEMORY_PROBE = textwrap.dedent("""
     import json, sys, threading, time
@@ -86,14 +85,17 @@ def run(duration_s: float = 60.0, *, copies: int = 4, large_events: int = 50_000
             shutil.copy(suite / "case2-0.h5", suite / f"case2-{k}.h5")
         paths = [str(p) for p in sorted(suite.glob("*.h5"))]
         timings = {}
-        for executor, n in (("serial", 1), ("processes", workers), ("dask", workers)):
+        for executor in ("serial", "processes", "dask"):
+            # as a user runs it: one fresh `eventkit replay` process per executor
+            cmd = [sys.executable, "-m", "eventkit", "replay", *paths, "--stage", "all",
+                   "--out", str(tmp / executor), "--executor", executor,
+                   "--workers", str(workers)]
             start = time.perf_counter()
-            table = replay_many(paths, stage="all", out=str(tmp / executor), executor=executor,
-                                workers=n, progress=False, metrics=False)
+            subprocess.run(cmd, check=True, capture_output=True)
             timings[executor] = time.perf_counter() - start
-            assert (table["status"] == "ok").all(), table
         for executor, seconds in timings.items():
-            rows.append({"benchmark": "replay", "measure": f"{copies} recordings, {executor}",
+            rows.append({"benchmark": "replay",
+                         "measure": f"{copies} recordings, eventkit replay --executor {executor}",
                          "workers": 1 if executor == "serial" else workers,
                          "seconds": seconds, "speedup_vs_serial": timings["serial"] / seconds})
         if large_events:

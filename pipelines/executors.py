@@ -9,6 +9,7 @@ are identical across executors.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import importlib
 import multiprocessing
 import threading
 import time
@@ -72,28 +73,33 @@ class _Bar(tqdm):
     monitor_interval = 0  # no monitor thread: this process must stay single-threaded to fork
 
 
-def _context() -> multiprocessing.context.BaseContext:
-    """``fork`` while this process has one thread (workers start at once, with everything
-    imported); else ``forkserver``, whose workers fork from a clean server that imported the
-    pipeline once (fork next to other threads can inherit a lock held by one of them)."""
+def _context(preload: Sequence[str] = ()) -> multiprocessing.context.BaseContext:
+    """``fork`` while this process has one thread: ``preload`` is imported here first, so
+    workers start with it imported and numba's kernels loaded (measured: each worker's first
+    replay otherwise ran 3.2–4.4 s instead of 2.5–2.9 s). Else ``forkserver``, whose workers
+    fork from a clean server that imported ``preload`` once (fork next to other threads can
+    inherit a lock held by one of them)."""
     if threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods():
+        for name in preload:
+            importlib.import_module(name)
         return multiprocessing.get_context("fork")
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["pipelines.warmup"])
+    ctx.set_forkserver_preload(list(preload))
     return ctx
 
 
-def _pool(workers: int | None) -> cf.ProcessPoolExecutor:
-    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context())
+def _pool(workers: int | None, preload: Sequence[str] = ()) -> cf.ProcessPoolExecutor:
+    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(preload))
 
 
-def run_processes(tasks: Sequence[Task], workers: int | None, bar) -> list[TaskResult]:
+def run_processes(tasks: Sequence[Task], workers: int | None, bar,
+                  preload: Sequence[str] = ()) -> list[TaskResult]:
     """A local pool. When a worker dies every pending task of the pool is lost with it, so
     those tasks are rerun one at a time, each in a fresh process: only the task that kills
     its worker fails."""
     results: dict[int, TaskResult] = {}
     broken = []
-    with _pool(workers) as pool:
+    with _pool(workers, preload) as pool:
         futures = {pool.submit(_call, task): i for i, task in enumerate(tasks)}
         for future in cf.as_completed(futures):
             i = futures[future]
@@ -103,7 +109,7 @@ def run_processes(tasks: Sequence[Task], workers: int | None, bar) -> list[TaskR
             except cf.process.BrokenProcessPool:
                 broken.append(i)
     for i in sorted(broken):
-        with _pool(1) as pool:
+        with _pool(1, preload) as pool:
             try:
                 results[i] = pool.submit(_call, tasks[i]).result()
             except cf.process.BrokenProcessPool:
@@ -148,8 +154,11 @@ def run_dask(tasks: Sequence[Task], workers: int | None, scheduler: str | None,
 
 def run_tasks(tasks: Sequence[Task], *, executor: str = "serial", workers: int | None = None,
               scheduler: str | None = None, progress: bool | None = None,
-              desc: str = "tasks") -> list[TaskResult]:
-    """Run ``tasks`` on the chosen executor; results in task order."""
+              desc: str = "tasks", preload: Sequence[str] = ()) -> list[TaskResult]:
+    """Run ``tasks`` on the chosen executor; results in task order.
+
+    ``preload``: modules the process pool's workers should start with (imported once).
+    """
     if executor not in EXECUTORS:
         raise EventkitError(f"--executor {executor}: choose one of {', '.join(EXECUTORS)}")
     if workers is not None and workers < 1:
@@ -161,5 +170,5 @@ def run_tasks(tasks: Sequence[Task], *, executor: str = "serial", workers: int |
         if executor == "serial":
             return run_serial(tasks, bar)
         if executor == "processes":
-            return run_processes(tasks, workers, bar)
+            return run_processes(tasks, workers, bar, preload)
         return run_dask(tasks, workers, scheduler, bar)
