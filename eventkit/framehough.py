@@ -26,6 +26,7 @@ import numpy as np
 
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_bounds, check_monotonic
+from eventkit.slots import advance, check_not_before, slot_runs
 
 FRAME_LINE_DTYPE = np.dtype([("t", "<i8"), ("theta", "<i2"), ("rho", "<i2"),
                              ("polarity", "i1"), ("votes", "<i4")])
@@ -245,31 +246,22 @@ class FrameHough:
         check_monotonic(t, previous=st.last_t, offset=st.seen, where="framehough: events")
         check_bounds(events, cfg.sensor_width, cfg.sensor_height, offset=st.seen,
                      where="framehough")
-        if t.size and st.complete_until is not None and t[0] < st.complete_until:
-            raise EventkitError(
-                f"framehough: event at {int(t[0])} us arrived after process(until="
-                f"{st.complete_until}) said the stream was complete before that time"
-            )
+        check_not_before(t, st.complete_until, "framehough: event")
         out = []
+        for kk, a, b in slot_runs(t, cfg.slot_us):
+            if st.slot is not None and kk != st.slot and st.pending:
+                out.append(self._close())
+            st.slot = kk
+            e = events[a:b]
+            np.add.at(st.counts, ((e["p"] != 0).astype(np.intp), e["y"].astype(np.intp),
+                                  e["x"].astype(np.intp)), 1)
+            st.pending = True
         if t.size:
-            k = t // cfg.slot_us
-            cuts = np.flatnonzero(k[1:] != k[:-1]) + 1
-            for a, b in zip(np.r_[0, cuts], np.r_[cuts, t.size], strict=True):
-                kk = int(k[a])
-                if st.slot is not None and kk != st.slot and st.pending:
-                    out.append(self._close())
-                st.slot = kk
-                e = events[a:b]
-                np.add.at(st.counts, ((e["p"] != 0).astype(np.intp), e["y"].astype(np.intp),
-                                      e["x"].astype(np.intp)), 1)
-                st.pending = True
             st.last_t = int(t[-1])
             st.seen += int(t.size)
         if until is not None:
-            until = int(until)
-            st.complete_until = until if st.complete_until is None else max(
-                until, st.complete_until)
-            if st.pending and (st.slot + 1) * cfg.slot_us <= until:
+            st.complete_until = advance(st.complete_until, until)
+            if st.pending and (st.slot + 1) * cfg.slot_us <= int(until):
                 out.append(self._close())
         return _stack(out)
 

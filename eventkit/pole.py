@@ -33,6 +33,7 @@ import numpy as np
 from eventkit.camera import Camera
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
+from eventkit.slots import advance, check_not_before, slot_runs
 
 POLE_DTYPE = np.dtype([("t", "<i8"), ("theta", "<f4"), ("width", "<f4"), ("offset", "<f4")])
 """dtype of a pole detection: ``t`` µs (int64, end of the time slot, exclusive), ``theta``
@@ -676,29 +677,19 @@ class PoleDetector:
         st = self.state
         t = spikes["t"]
         check_monotonic(t, previous=st.last_t, where="pole: spikes")
-        if t.size and st.complete_until is not None and t[0] < st.complete_until:
-            raise EventkitError(
-                f"pole: spike at {int(t[0])} us arrived after process(until="
-                f"{st.complete_until}) said the stream was complete before that time"
-            )
+        check_not_before(t, st.complete_until, "pole: spike")
         out = []
+        for kk, a, b in slot_runs(t, self.config.slot_us):
+            if st.pending and kk != st.slot:
+                out.append(self._close())
+            st.slot = kk
+            st.pending.append(spikes[a:b].copy())
         if t.size:
-            slot_us = self.config.slot_us
-            k = t // slot_us
-            cuts = np.flatnonzero(k[1:] != k[:-1]) + 1
-            for a, b in zip(np.r_[0, cuts], np.r_[cuts, t.size], strict=True):
-                kk = int(k[a])
-                if st.pending and kk != st.slot:
-                    out.append(self._close())
-                st.slot = kk
-                st.pending.append(spikes[a:b].copy())
             st.last_t = int(t[-1])
         if until is not None:
-            until = int(until)
-            st.complete_until = until if st.complete_until is None else max(
-                until, st.complete_until)
+            st.complete_until = advance(st.complete_until, until)
             if st.slot is not None and st.pending and (
-                    (st.slot + 1) * self.config.slot_us <= until):
+                    (st.slot + 1) * self.config.slot_us <= int(until)):
                 out.append(self._close())
         return _stack(out)
 

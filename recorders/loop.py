@@ -123,11 +123,20 @@ def resolve_configs(config: RecordConfig, sets=()) -> dict[str, Any]:
     return apply_overrides(configs, sets)
 
 
+_COLUMN_DTYPES = {"t": np.int64, "joint_pos": np.float32, "joint_target": np.float32,
+                  "head_angle": np.float64, "command": np.int8, "camera_pos": np.float64,
+                  "camera_quat": np.float64, "body_pos": np.float32,
+                  "pole_depth": np.float64, "pole_distance": np.float64,
+                  "pole_width_px": np.float32, "pole_offset_px": np.float32}
+"""dtypes of the /robot and /ground_truth columns (DESIGN.md's file table)."""
+
+_HEAD_DTYPE = np.dtype([("t", "<i8"), ("a", "<f8")])
+
+
 class ClosedLoop:
     """The running loop; :meth:`run` drives it to an outcome, writing into ``writer``."""
 
-    def __init__(self, configs: dict[str, Any], writer: RecordingWriter,
-                 calibration: dict[str, Any]):
+    def __init__(self, configs: dict[str, Any], writer: RecordingWriter):
         rc: RecordConfig = configs["record"]
         self.configs, self.writer, self.rc = configs, writer, rc
         self.scene = make_scene(rc.scene, rng=rc.seed)
@@ -150,7 +159,8 @@ class ClosedLoop:
         self._prev_frame_t = 0
         self._next_frame_t = 0
         self._last_flush_t = 0
-        self.calibration = calibration
+        self.last_distance = math.nan
+        """Camera-to-pole distance at the last ground-truth sample, m."""
 
     def run(self, on_progress: Callable[[int, int], None] | None = None) -> tuple[str, str]:
         """Step until an outcome; returns ``(outcome, reason)``."""
@@ -168,10 +178,10 @@ class ClosedLoop:
                 self._frame(tick.t_us)
             outcome = self._outcome(tick)
             if outcome is not None or tick.t_us >= end_us:
-                self._flush(final=True)
+                self.flush()
                 return outcome or ("timeout", "time limit")
             if tick.t_us - self._last_flush_t >= rc.event_flush_us:
-                self._flush()
+                self.flush()
                 if on_progress is not None:
                     on_progress(tick.t_us, self.n_events)
 
@@ -204,9 +214,18 @@ class ClosedLoop:
         self._prev_frame, self._prev_frame_t = log_frame, t_us
         self._next_frame_t = t_us + max(tick_us, dt // tick_us * tick_us)
 
+    def _head_samples(self) -> np.ndarray:
+        """Head-angle samples since the last frame and the one before (what control needs)."""
+        return np.array(self._pending_head[-64:], dtype=_HEAD_DTYPE)
+
+    def _write_online(self, out: dict[str, np.ndarray]) -> None:
+        for group, rows in out.items():
+            self.writer.append_group(f"online/{group}",
+                                     **{k: rows[k] for k in rows.dtype.names})
+
     def _perceive(self, events: np.ndarray, t_us: int) -> None:
         start = time.perf_counter()
-        head = np.array(self._pending_head[-64:], dtype=[("t", "<i8"), ("a", "<f8")])
+        head = self._head_samples()
         out = self.perception.process(events, until=t_us + 1, head_t_us=head["t"],
                                       head_angle_rad=head["a"])
         self._pending_head = self._pending_head[-1:]
@@ -214,9 +233,7 @@ class ClosedLoop:
         control = out.get("control")
         if control is not None and len(control):
             self.command = int(control["command"][-1])
-        for group, rows in out.items():
-            self.writer.append_group(f"online/{group}",
-                                     **{k: rows[k] for k in rows.dtype.names})
+        self._write_online(out)
 
     # --- logging ----------------------------------------------------------------------------
     def _log_tick(self, tick, theta: float) -> None:
@@ -240,19 +257,15 @@ class ClosedLoop:
             g["pole_offset_px"].append(gt.offset_px)
             self.last_distance = gt.distance
 
-    def _flush(self, final: bool = False) -> None:
+    def flush(self) -> None:
+        """Hand pending events, robot and ground-truth rows to the writer."""
         start = time.perf_counter()
         if self._pending_events:
             self.writer.append(np.concatenate(self._pending_events))
             self._pending_events = []
-        dtypes = {"t": np.int64, "joint_pos": np.float32, "joint_target": np.float32,
-                  "head_angle": np.float64, "command": np.int8, "camera_pos": np.float64,
-                  "camera_quat": np.float64, "body_pos": np.float32, "pole_depth": np.float64,
-                  "pole_distance": np.float64, "pole_width_px": np.float32,
-                  "pole_offset_px": np.float32}
         for group, cols in (("robot", self._robot), ("ground_truth", self._truth)):
             if cols["t"]:
-                self.writer.append_group(group, **{k: np.asarray(v, dtypes[k])
+                self.writer.append_group(group, **{k: np.asarray(v, _COLUMN_DTYPES[k])
                                                    for k, v in cols.items()})
                 for v in cols.values():
                     v.clear()
@@ -260,11 +273,10 @@ class ClosedLoop:
         self.timers.io += time.perf_counter() - start
 
     def _outcome(self, tick) -> tuple[str, str] | None:
-        distance = getattr(self, "last_distance", math.inf)
-        if distance <= self.rc.reach_distance_m:
+        if self.last_distance <= self.rc.reach_distance_m:  # False while NaN
             return "reached", ""
         pos = tick.camera_pos
-        if not np.all(np.isfinite(pos)) or tick.joint_pos is None:
+        if not np.all(np.isfinite(pos)):
             return "failed", "simulation diverged"
         if pos[2] > 0.5 or pos[2] < -0.05:
             return "failed", f"the head left the floor (z = {pos[2]:.3f} m)"
@@ -272,11 +284,9 @@ class ClosedLoop:
 
     def finish(self) -> None:
         """Flush the perception chain's last slot into ``/online``."""
-        head = np.array(self._pending_head[-64:], dtype=[("t", "<i8"), ("a", "<f8")])
-        out = self.perception.finish(head_t_us=head["t"], head_angle_rad=head["a"])
-        for group, rows in out.items():
-            self.writer.append_group(f"online/{group}",
-                                     **{k: rows[k] for k in rows.dtype.names})
+        head = self._head_samples()
+        self._write_online(self.perception.finish(head_t_us=head["t"],
+                                                  head_angle_rad=head["a"]))
 
 
 def _sigterm(signum, frame):
@@ -299,7 +309,7 @@ def record(config: RecordConfig, out, *, sets=(), force: bool = False,
                                              model_b=calibration["model_b"])
     writer = RecordingWriter(out, width=128, height=128, source="sim", t_offset=0,
                              force=force, config=_config_json(configs))
-    loop = ClosedLoop(configs, writer, calibration)
+    loop = ClosedLoop(configs, writer)
     _write_static(writer, loop, calibration)
     previous = signal.signal(signal.SIGTERM, _sigterm)
     started = time.perf_counter()
@@ -319,7 +329,7 @@ def record(config: RecordConfig, out, *, sets=(), force: bool = False,
         loop.finish()
         complete = True
     except KeyboardInterrupt:
-        loop._flush(final=True)
+        loop.flush()
         outcome, reason = "failed", "interrupted"
     finally:
         bar.close()
@@ -328,7 +338,7 @@ def record(config: RecordConfig, out, *, sets=(), force: bool = False,
                      timers=_json(dataclasses.asdict(loop.timers)))
     path = writer.close(complete=complete)
     return RecordResult(path, outcome, loop.sim.t_us / 1e6,
-                        float(getattr(loop, "last_distance", math.nan)), loop.n_events,
+                        float(loop.last_distance), loop.n_events,
                         time.perf_counter() - started, dataclasses.asdict(loop.timers), reason)
 
 
