@@ -18,7 +18,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from eventkit.errors import EventkitError
 
@@ -112,6 +111,44 @@ def _fit_at(tau, y, f, drift):
     return coef, float(resid @ resid)
 
 
+def _sine_fit(tau, y, f0, bounds, drift, max_iter: int = 50):
+    """The four-parameter sine fit of IEEE Std 1057 (Gauss-Newton on the frequency, the
+    other parameters linear given it), from ``f0`` and kept within ``bounds``.
+
+    Each step linearises the sine in ``f`` (column ``2πτ·(A cos − B sin)``); a step that
+    does not lower the squared residual is halved. The search starts from the best of
+    ``f0`` and 9 frequencies spread over ``bounds``. It replaces a bounded Brent search
+    (scipy.optimize), whose import alone took 0.4 s of every replay's start-up.
+    """
+    lo, hi = bounds
+    # start from the best of f0 and a coarse grid: the residual has a local minimum about
+    # every 1/T Hz, and Gauss-Newton only finds the one whose basin it starts in
+    starts = [f0, *np.linspace(lo, hi, 9)]
+    fits = [_fit_at(tau, y, f, drift) for f in starts]
+    best = int(np.argmin([cost for _, cost in fits]))
+    f, (coef, cost) = starts[best], fits[best]
+    tol = 1e-9 * max(f0, 1.0)
+    for _ in range(max_iter):
+        w = 2 * np.pi * f * tau
+        a_s, a_c = coef[-2], coef[-1]
+        jac = np.column_stack([_design(tau, f, drift),
+                               2 * np.pi * tau * (a_s * np.cos(w) - a_c * np.sin(w))])
+        step = float(np.linalg.lstsq(jac, y, rcond=None)[0][-1])
+        while abs(step) > tol:
+            f_new = min(max(f + step, lo), hi)
+            coef_new, cost_new = _fit_at(tau, y, f_new, drift)
+            if cost_new <= cost:
+                break
+            step /= 2
+        else:
+            break  # no smaller residual within the tolerance: converged
+        done = abs(f_new - f) <= tol
+        f, coef, cost = f_new, coef_new, cost_new
+        if done:
+            break
+    return f, coef
+
+
 def analyse_head_motion(t_us, y, *, detrend: bool = True, min_frequency_hz: float = 0.05,
                         max_frequency_hz: float | None = None, refine: bool = True,
                         zero_pad: int = 4) -> HeadMotion:
@@ -198,10 +235,7 @@ def analyse_head_motion(t_us, y, *, detrend: bool = True, min_frequency_hz: floa
     else:
         bin_hz = 1.0 / (n * dt)
         lo, hi = max(f_fft - bin_hz, 1e-9), f_fft + bin_hz
-        res = minimize_scalar(lambda f: _fit_at(tau, y, f, detrend)[1], bounds=(lo, hi),
-                              method="bounded", options={"xatol": 1e-9 * max(f_fft, 1.0)})
-        f_best = float(res.x)
-        coef, _ = _fit_at(tau, y, f_best, detrend)
+        f_best, coef = _sine_fit(tau, y, f_fft, (lo, hi), detrend)
     offset = float(coef[0])
     drift = float(coef[1]) if detrend else 0.0
     a_s, a_c = float(coef[-2]), float(coef[-1])

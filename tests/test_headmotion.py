@@ -94,3 +94,28 @@ def test_fit_camera_offset_model_recovers_a_and_b():
 def test_fit_camera_offset_model_needs_a_varying_angle():
     with pytest.raises(EventkitError, match="vary"):
         fit_camera_offset_model(np.zeros(10), np.zeros(10))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_sine_fit_reaches_the_least_squares_optimum_of_a_bounded_brent_search(seed):
+    """The IEEE 1057 fit against scipy's bounded Brent search over the same bracket: its
+    squared residual is never larger (beyond rounding)."""
+    from scipy.optimize import minimize_scalar
+
+    from eventkit.headmotion import _fit_at, _sine_fit
+
+    rng = np.random.default_rng(seed)
+    f_hz = rng.uniform(0.1, 1.5)
+    t, y, _ = trajectory(f_hz, rng.uniform(0.01, 0.2), seconds=rng.uniform(10, 60),
+                         noise_m=rng.uniform(0.0, 0.05), jitter=bool(seed % 2), seed=seed)
+    tau = (t - t[0]) * 1e-6
+    bin_hz = 1 / tau[-1]
+    bracket = (f_hz - bin_hz, f_hz + bin_hz)  # one FFT bin either side, as the caller uses
+    start = f_hz + bin_hz * rng.uniform(-0.5, 0.5)
+    f_fit, coef = _sine_fit(tau, y, start, bracket, True)
+    ref = minimize_scalar(lambda f: _fit_at(tau, y, f, True)[1], bounds=bracket,
+                          method="bounded", options={"xatol": 1e-12})
+    assert bracket[0] <= f_fit <= bracket[1]
+    assert _fit_at(tau, y, f_fit, True)[1] <= ref.fun * (1 + 1e-9)
+    assert f_fit == pytest.approx(ref.x, rel=1e-6)
+    np.testing.assert_allclose(coef, _fit_at(tau, y, f_fit, True)[0])

@@ -11,9 +11,7 @@ import functools
 import pathlib
 from collections.abc import Iterator
 
-import faery
 import numpy as np
-from faery.extension import aedat
 
 from eventkit.errors import CorruptFileError, UnsupportedFormatError
 from eventkit.importers._base import EventSource, events_from_faery, resolve_size
@@ -40,6 +38,8 @@ def open_aedat4(path: pathlib.Path, *, width: int | None = None, height: int | N
     UnsupportedFormatError
         The file has no event track.
     """
+    from faery.extension import aedat  # faery costs ~0.1 s to import; only AEDAT4 needs it
+
     try:
         with aedat.Decoder(path) as decoder:
             tracks = decoder.tracks()
@@ -105,6 +105,8 @@ def _camera(description: list, track_id: int) -> str | None:
 
 def _read(path: pathlib.Path, track_id: int, chunk_size: int) -> Iterator[np.ndarray]:
     """Yield the event packets of one track, converted; faery errors become CorruptFileError."""
+    import faery
+
     stream = faery.events_stream_from_file(path, track_id=track_id, file_type="aedat")
     done = 0
     try:

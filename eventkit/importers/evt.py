@@ -13,7 +13,6 @@ import pathlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
-import faery
 import numpy as np
 
 from eventkit.errors import CorruptFileError, OutOfBoundsError, UnsupportedFormatError
@@ -142,6 +141,8 @@ def choose_version(path: pathlib.Path, header: Header, asked: str | None) -> str
 def _read(path: pathlib.Path, version: str, size: tuple[int, int], size_from_caller: bool,
           chunk_size: int) -> Iterator[np.ndarray]:
     """Yield faery's event packets, converted; its errors become eventkit errors."""
+    import faery  # ~0.1 s to import; only EVT files need it
+
     stream = faery.events_stream_from_file(path, dimensions_fallback=size,
                                            version_fallback=version, file_type="evt")
     done = 0

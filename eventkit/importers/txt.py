@@ -19,7 +19,6 @@ import pathlib
 from collections.abc import Iterator
 
 import numpy as np
-import pandas as pd
 
 from eventkit.errors import CorruptFileError, OutOfBoundsError
 from eventkit.importers._base import MAX_COORD, EventSource, events_from_columns, resolve_size
@@ -142,6 +141,8 @@ def _read(path: pathlib.Path, size_line: int | None, chunk_size: int) -> Iterato
 
 def _parse_block(lines: list[str], first: int, path: pathlib.Path) -> np.ndarray:
     """Parse consecutive lines; ``first`` is the 0-based file index of ``lines[0]``."""
+    import pandas as pd  # ~0.45 s to import; only text files need it
+
     try:
         frame = pd.read_csv(io.StringIO("".join(lines)), sep=r"\s+", header=None,
                             names=["t", "x", "y", "p"], comment="#", engine="c",
