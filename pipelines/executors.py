@@ -118,15 +118,31 @@ def run_processes(tasks: Sequence[Task], workers: int | None, bar,
     return [results[i] for i in range(len(tasks))]
 
 
+def _local_worker_config(config) -> dict:
+    """Dask settings for the workers of our LocalCluster (a remote cluster keeps its own).
+
+    Measured on a 60 s replay (docs/performance.md): Dask's default
+    ``MALLOC_TRIM_THRESHOLD_=65536`` for its workers makes glibc hand freed memory back at
+    once, so every window's NumPy temporaries fault their pages in again (130,000 page faults,
+    +0.4–0.6 s), and its statistical profiler, sampling the task's stack every 10 ms, costs
+    another 8 %. Replay's memory is bounded by the window, so neither buys anything here."""
+    environ = dict(config.get("distributed.nanny.pre-spawn-environ"))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return {"distributed.nanny.pre-spawn-environ": environ,
+            "distributed.worker.profile.enabled": False}
+
+
 def run_dask(tasks: Sequence[Task], workers: int | None, scheduler: str | None,
              bar) -> list[TaskResult]:
     """On a Dask cluster: a new LocalCluster, or the scheduler at ``scheduler``."""
+    import dask
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
-                               dashboard_address=None, host="127.0.0.1")
+        with dask.config.set(_local_worker_config(dask.config)):
+            cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1,
+                                   processes=True, dashboard_address=None, host="127.0.0.1")
     try:
         client = Client(cluster if cluster is not None else scheduler, timeout="30s")
     except OSError as e:

@@ -21,6 +21,14 @@ def die(x: int) -> dict:
     os._exit(7)  # the worker process dies without a Python exception
 
 
+def worker_settings() -> dict:
+    import dask
+
+    return {"trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+            "profile": dask.config.get("distributed.worker.profile.enabled"),
+            "openblas": os.environ.get("OPENBLAS_NUM_THREADS")}
+
+
 def tasks():
     return [Task(f"t{x}", square, {"x": x}) for x in range(5)] + [Task("bad", fail, {"x": 9})]
 
@@ -55,3 +63,12 @@ def test_bad_executor_arguments_are_refused():
         run_tasks(tasks(), executor="threads")
     with pytest.raises(EventkitError, match="--scheduler"):
         run_tasks(tasks(), executor="serial", scheduler="tcp://127.0.0.1:1")
+
+
+def test_local_dask_workers_keep_glibc_trimming_and_skip_the_profiler():
+    """Dask's defaults (trim freed memory at 64 kB, profile every task) slowed a replay by a
+    quarter; our LocalCluster's workers run without them and keep Dask's one-thread BLAS."""
+    [result] = run_tasks([Task("env", worker_settings)], executor="dask", workers=1,
+                         progress=False)
+    assert result.ok, result.error
+    assert result.value == {"trim": None, "profile": False, "openblas": "1"}
