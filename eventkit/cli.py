@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from eventkit._version import __version__
 from eventkit.errors import EventkitError
@@ -137,13 +139,18 @@ def _add_bench(sub) -> None:
     p.add_argument("--json", action="store_true", help="print rows as JSON lines")
     p.add_argument("--markdown", action="store_true",
                    help="print one summary table in Markdown (docs/performance.md)")
+    p.add_argument("--save", metavar="ROWS.json",
+                   help="also write every row, with all its fields, as a JSON list")
     p.set_defaults(func=_cmd_bench)
 
 
 def _cmd_bench(args) -> int:
     from eventkit.benchmarks import run_benchmarks
 
+    save = _bench_save_path(args.save) if args.save else None  # before minutes of work
     rows = run_benchmarks(args.which, n_events=args.events)
+    if save is not None:
+        _write_json_atomically(save, rows)
     if args.markdown:
         from eventkit.benchmarks import summary_markdown
 
@@ -161,6 +168,26 @@ def _cmd_bench(args) -> int:
         for _, group in table.groupby("benchmark", sort=False):
             print(group.dropna(axis=1, how="all").to_string(index=False))
     return 0
+
+
+def _bench_save_path(name: str) -> Path:
+    path = Path(name)
+    if path.suffix.lower() != ".json":
+        raise EventkitError(f"--save {name}: name the file .json")
+    if not path.parent.is_dir():
+        raise EventkitError(f"--save {name}: folder {path.parent} does not exist; create it "
+                            "first")
+    return path
+
+
+def _write_json_atomically(path: Path, rows: list[dict]) -> None:
+    tmp = path.with_name(path.name + ".partial")
+    try:
+        tmp.write_text(json.dumps(rows, indent=1) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _add_executor_flags(p) -> None:

@@ -64,10 +64,75 @@ def _large_file(path: Path, n_events: int) -> None:
             w.append(chunk)
 
 
+def _cpu_times() -> tuple[int, int] | None:
+    """(steal, total) jiffies of all CPUs since boot, None where /proc/stat is missing."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(v) for v in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    return fields[7], sum(fields)
+
+
+def _steal_percent(before, after) -> float | None:
+    """Share of the CPUs' time the hypervisor gave to other machines between two samples."""
+    if before is None or after is None or after[1] == before[1]:
+        return None
+    return 100.0 * (after[0] - before[0]) / (after[1] - before[1])
+
+
+def _scaling(paths: list[str], tmp: Path, workers: int, rounds: int) -> list[dict]:
+    """The suite through ``eventkit replay`` on each executor, as a user runs it: a fresh
+    process per run. Executors alternate within each round so that a slow spell of a shared
+    machine hits them alike; the best of ``rounds`` counts (as timeit does)."""
+    runs: dict[str, list[tuple[float, float | None]]] = {}
+    for _ in range(rounds):
+        for executor in ("serial", "processes", "dask"):
+            cmd = [sys.executable, "-m", "eventkit", "replay", *paths, "--stage", "all",
+                   "--out", str(tmp / executor), "--executor", executor,
+                   "--workers", str(workers), "--force"]
+            before, start = _cpu_times(), time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True)
+            seconds = time.perf_counter() - start
+            runs.setdefault(executor, []).append((seconds, _steal_percent(before,
+                                                                          _cpu_times())))
+    best = {executor: min(r) for executor, r in runs.items()}
+    return [{"benchmark": "replay",
+             "measure": f"{len(paths)} recordings, eventkit replay --executor {executor}",
+             "workers": 1 if executor == "serial" else workers, "seconds": seconds,
+             "rounds": rounds, "all_seconds": [r[0] for r in runs[executor]],
+             "cpu_steal_percent": steal,
+             "speedup_vs_serial": best["serial"][0] / seconds}
+            for executor, (seconds, steal) in best.items()]
+
+
+def _machine_ceiling(paths: list[str], tmp: Path, workers: int) -> dict:
+    """How much ``workers`` replays at once slow each other on this machine (shared caches,
+    memory, the hypervisor): each replay alone, then all at once, in warm processes. No
+    executor can scale better than ``workers × alone / together``. Best of 3 replays each
+    (the first of a process pays lazy set-up)."""
+    alone = _replay_memory(Path(paths[0]), "all", tmp / "alone.replay.h5",
+                           repeats=3)["seconds"]
+    procs = [subprocess.Popen([sys.executable, "-c", _MEMORY_PROBE, p, "all",
+                               str(tmp / f"together{i}.replay.h5"), "3"],
+                              stdout=subprocess.PIPE, text=True)
+             for i, p in enumerate(paths)]
+    together = [json.loads(proc.communicate()[0].strip().splitlines()[-1])["seconds"]
+                for proc in procs]
+    if any(proc.returncode for proc in procs):
+        raise RuntimeError("bench replay: a concurrent replay probe failed")
+    mean = sum(together) / len(together)
+    return {"benchmark": "replay",
+            "measure": f"{len(paths)} replays at once vs alone (warm processes)",
+            "workers": len(paths), "seconds_alone": alone, "seconds_together": together,
+            "parallel_efficiency": alone / mean, "ceiling_speedup": len(paths) * alone / mean}
+
+
 def run(duration_s: float = 60.0, *, copies: int = 4, large_events: int = 50_000_000,
-        workers: int = 2) -> list[dict]:
-    """Replay a recorded paper case (RTF, memory), a suite on 1 and ``workers`` workers,
-    and a large generated file (memory bounded by the window, not the file)."""
+        workers: int = 2, rounds: int = 3) -> list[dict]:
+    """Replay a recorded paper case (RTF, memory), a suite on 1 and ``workers`` workers
+    (best of ``rounds``), and a large generated file (memory bounded by the window, not
+    the file)."""
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -84,20 +149,8 @@ def run(duration_s: float = 60.0, *, copies: int = 4, large_events: int = 50_000
         for k in range(1, copies):
             shutil.copy(suite / "case2-0.h5", suite / f"case2-{k}.h5")
         paths = [str(p) for p in sorted(suite.glob("*.h5"))]
-        timings = {}
-        for executor in ("serial", "processes", "dask"):
-            # as a user runs it: one fresh `eventkit replay` process per executor
-            cmd = [sys.executable, "-m", "eventkit", "replay", *paths, "--stage", "all",
-                   "--out", str(tmp / executor), "--executor", executor,
-                   "--workers", str(workers)]
-            start = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True)
-            timings[executor] = time.perf_counter() - start
-        for executor, seconds in timings.items():
-            rows.append({"benchmark": "replay",
-                         "measure": f"{copies} recordings, eventkit replay --executor {executor}",
-                         "workers": 1 if executor == "serial" else workers,
-                         "seconds": seconds, "speedup_vs_serial": timings["serial"] / seconds})
+        rows.append(_machine_ceiling(paths[:workers], tmp, workers))
+        rows += _scaling(paths, tmp, workers, rounds)
         if large_events:
             big = tmp / "large.h5"
             _large_file(big, large_events)

@@ -12,10 +12,19 @@ def test_summary_has_one_line_per_benchmark_and_the_machine():
          "speedup_vs_reference": 334.0, "machine": "M"},
         {"benchmark": "replay", "measure": "4 recordings, processes", "workers": 2,
          "seconds": 7.4, "speedup_vs_serial": 1.61, "machine": "M"},
+        {"benchmark": "replay", "measure": "4 recordings, serial", "workers": 1,
+         "seconds": 11.9, "speedup_vs_serial": 1.0, "rounds": 3, "cpu_steal_percent": 2.4,
+         "machine": "M"},
+        {"benchmark": "replay", "measure": "2 replays at once vs alone", "workers": 2,
+         "parallel_efficiency": 0.875, "ceiling_speedup": 1.75, "machine": "M"},
     ]
     text = summary_markdown(rows).splitlines()
     assert text[:2] == ["| benchmark | measured |", "| --- | ---: |"]
     assert "| I/O: write | 40.6 M events/s |" in text
     assert "| Hough: numba | 4.52 M events/s (334x the reference) |" in text
     assert "| replay: 4 recordings, processes (2 worker(s)) | 7.40 s, 1.61x serial |" in text
+    assert ("| replay: 4 recordings, serial (1 worker(s), best of 3) | 11.90 s, 1.00x serial, "
+            "CPU steal 2 % |") in text
+    assert ("| replay: 2 replays at once vs alone | parallel efficiency 0.88: at most 1.75x "
+            "with 2 workers |") in text
     assert text[-1] == "Machine: M."

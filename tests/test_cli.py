@@ -191,3 +191,17 @@ def test_info_of_a_converted_davis_file_counts_the_skipped_records(tmp_path, cap
     assert info["events"] == 162_771 and (info["width"], info["height"]) == (240, 180)
     skipped = info["extra"]["skipped_records"]
     assert info["events"] + sum(skipped.values()) == 196_608
+
+
+def test_bench_save_writes_every_row_and_refuses_bad_names_before_running(capsys, tmp_path):
+    out = tmp_path / "rows.json"
+    status, stdout, _ = run_cli(capsys, "bench", "io", "--events", "200000", "--save", out)
+    assert status == 0 and "write" in stdout
+    rows = json.loads(out.read_text())
+    assert [r["measure"] for r in rows][:2] == ["write", "read (1M-event chunks)"]
+    assert all(r["events"] == 200_000 and r["events_per_s"] > 0 for r in rows)
+    assert not list(tmp_path.glob("*.partial"))
+    for bad, word in ((tmp_path / "rows.txt", ".json"), (tmp_path / "no" / "r.json", "folder")):
+        status, stdout, err = run_cli(capsys, "bench", "io", "--save", bad)
+        assert_one_line_error(status, err, "--save", word)
+        assert stdout == "" and not bad.exists()

@@ -63,8 +63,16 @@ def _summary_line(row: dict) -> tuple[str, str] | None:
     if b == "replay" and "real_time_factor" in row and row.get("real_time_factor"):
         return f"replay: {row['measure']}", f"{row['real_time_factor']:.1f}x real time"
     if b == "replay" and "speedup_vs_serial" in row:
-        return (f"replay: {row['measure']} ({row['workers']} worker(s))",
-                f"{row['seconds']:.2f} s, {row['speedup_vs_serial']:.2f}x serial")
+        steal = row.get("cpu_steal_percent")
+        rounds = row.get("rounds")
+        return (f"replay: {row['measure']} ({row['workers']} worker(s)"
+                + (f", best of {rounds}" if rounds else "") + ")",
+                f"{row['seconds']:.2f} s, {row['speedup_vs_serial']:.2f}x serial"
+                + (f", CPU steal {steal:.0f} %" if steal is not None else ""))
+    if b == "replay" and "ceiling_speedup" in row:
+        return (f"replay: {row['measure']}",
+                f"parallel efficiency {row['parallel_efficiency']:.2f}: at most "
+                f"{row['ceiling_speedup']:.2f}x with {row['workers']} workers")
     return None
 
 
