@@ -18,29 +18,48 @@ def machine() -> str:
     return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def run_benchmarks(which: str, *, n_events: int | None = None) -> list[dict]:
-    """Run the named benchmark group(s) and return their rows."""
-    rows: list[dict] = []
-    if which in ("io", "all"):
+GROUPS = ("io", "snn", "dvs", "record", "replay")
+"""The benchmark groups, in the order ``all`` runs them."""
+
+
+def _run_group(name: str, n_events: int | None) -> list[dict]:
+    if name == "io":
         from eventkit.benchmarks import io
 
-        rows += io.run(n_events or 10_000_000)
-    if which in ("snn", "all"):
+        return io.run(n_events or 10_000_000)
+    if name == "snn":
         from eventkit.benchmarks import snn
 
-        rows += snn.run(n_events or 2_000_000)
-    if which in ("dvs", "all"):
+        return snn.run(n_events or 2_000_000)
+    if name == "dvs":
         from recorders import dvs  # no MuJoCo: the emulator works on any frames
 
-        rows += dvs.bench()
-    if which in ("record", "all"):
+        return dvs.bench()
+    if name == "record":
         from recorders import bench as record_bench  # MuJoCo: imported only when asked
 
-        rows += record_bench.run()
-    if which in ("replay", "all"):
-        from pipelines import bench as replay_bench
+        return record_bench.run()
+    from pipelines import bench as replay_bench
 
-        rows += replay_bench.run()
+    return replay_bench.run()
+
+
+def run_benchmarks(which: str, *, n_events: int | None = None,
+                   progress: bool | None = None) -> list[dict]:
+    """Run the named benchmark group (or ``"all"``) and return their rows.
+
+    ``progress``: a bar over the groups on stderr (default: when stderr is a terminal);
+    ``all`` takes about 6 minutes on a 2-core machine.
+    """
+    from tqdm import tqdm
+
+    names = GROUPS if which == "all" else (which,)
+    rows: list[dict] = []
+    with tqdm(names, desc="bench", unit="group", disable=None if progress is None
+              else not progress) as bar:
+        for name in bar:
+            bar.set_postfix_str(name)
+            rows += _run_group(name, n_events)
     for row in rows:
         row["machine"] = machine()
     return rows
