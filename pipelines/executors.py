@@ -24,6 +24,10 @@ from eventkit.errors import EventkitError
 
 EXECUTORS = ("serial", "processes", "dask")
 
+_CONNECT_TIMEOUT = "10s"
+"""How long to keep trying a ``--scheduler``: a running one answers in milliseconds, and a
+mistyped address should not hold the command for Dask's default 30 s."""
+
 
 @dataclass(frozen=True)
 class Task:
@@ -144,7 +148,7 @@ def run_dask(tasks: Sequence[Task], workers: int | None, scheduler: str | None,
             cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1,
                                    processes=True, dashboard_address=None, host="127.0.0.1")
     try:
-        client = Client(cluster if cluster is not None else scheduler, timeout="30s")
+        client = Client(cluster if cluster is not None else scheduler, timeout=_CONNECT_TIMEOUT)
     except OSError as e:
         raise EventkitError(f"--scheduler {scheduler}: cannot connect ({e}); start it with "
                             "'dask scheduler' or leave --scheduler out for a local cluster"

@@ -72,3 +72,32 @@ def test_local_dask_workers_keep_glibc_trimming_and_skip_the_profiler():
                          progress=False)
     assert result.ok, result.error
     assert result.value == {"trim": None, "profile": False, "openblas": "1"}
+
+
+def test_dask_runs_on_a_given_scheduler():
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None, host="127.0.0.1") as cluster:
+        results = run_tasks(tasks(), executor="dask", scheduler=cluster.scheduler_address,
+                            progress=False)
+    assert strip(results) == strip(run_tasks(tasks(), executor="serial", progress=False))
+    assert all(r.value["pid"] != os.getpid() for r in results if r.ok)
+
+
+def test_an_unreachable_scheduler_is_one_line_that_says_what_to_do(capsys, tmp_path,
+                                                                    short_recording):
+    import time
+
+    from eventkit.cli import main
+
+    start = time.perf_counter()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["replay", str(short_recording), "--out", str(tmp_path), "--executor", "dask",
+              "--scheduler", "tcp://127.0.0.1:1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_info.value.code == 2
+    assert len(err) == 1 and err[0].startswith("eventkit: error: --scheduler tcp://127.0.0.1:1")
+    assert "dask scheduler" in err[0] and "Traceback" not in err[0]
+    assert time.perf_counter() - start < 25  # gives up after 10 s, not Dask's default 30 s
+    assert not list(tmp_path.iterdir())
