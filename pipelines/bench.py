@@ -96,7 +96,7 @@ def _scaling(paths: list[str], tmp: Path, workers: int, rounds: int) -> list[dic
             seconds = time.perf_counter() - start
             runs.setdefault(executor, []).append((seconds, _steal_percent(before,
                                                                           _cpu_times())))
-    best = {executor: min(r) for executor, r in runs.items()}
+    best = {executor: min(r, key=lambda run: run[0]) for executor, r in runs.items()}
     return [{"benchmark": "replay",
              "measure": f"{len(paths)} recordings, eventkit replay --executor {executor}",
              "workers": 1 if executor == "serial" else workers, "seconds": seconds,
@@ -106,10 +106,10 @@ def _scaling(paths: list[str], tmp: Path, workers: int, rounds: int) -> list[dic
             for executor, (seconds, steal) in best.items()]
 
 
-def _machine_ceiling(paths: list[str], tmp: Path, workers: int) -> dict:
-    """How much ``workers`` replays at once slow each other on this machine (shared caches,
+def _machine_ceiling(paths: list[str], tmp: Path) -> dict:
+    """How much ``len(paths)`` replays at once slow each other on this machine (shared caches,
     memory, the hypervisor): each replay alone, then all at once, in warm processes. No
-    executor can scale better than ``workers × alone / together``. Best of 3 replays each
+    executor can scale better than ``len(paths) × alone / together``. Best of 3 replays each
     (the first of a process pays lazy set-up)."""
     alone = _replay_memory(Path(paths[0]), "all", tmp / "alone.replay.h5",
                            repeats=3)["seconds"]
@@ -149,7 +149,7 @@ def run(duration_s: float = 60.0, *, copies: int = 4, large_events: int = 50_000
         for k in range(1, copies):
             shutil.copy(suite / "case2-0.h5", suite / f"case2-{k}.h5")
         paths = [str(p) for p in sorted(suite.glob("*.h5"))]
-        rows.append(_machine_ceiling(paths[:workers], tmp, workers))
+        rows.append(_machine_ceiling(paths[:workers], tmp))
         rows += _scaling(paths, tmp, workers, rounds)
         if large_events:
             big = tmp / "large.h5"

@@ -28,3 +28,13 @@ def test_summary_has_one_line_per_benchmark_and_the_machine():
     assert ("| replay: 2 replays at once vs alone | parallel efficiency 0.88: at most 1.75x "
             "with 2 workers |") in text
     assert text[-1] == "Machine: M."
+
+
+def test_cpu_steal_share_between_two_samples():
+    from pipelines.bench import _cpu_times, _steal_percent
+
+    assert _steal_percent((10, 1000), (40, 1600)) == 5.0  # 30 of 600 jiffies
+    assert _steal_percent((10, 1000), (10, 1000)) is None  # no time passed
+    assert _steal_percent(None, (40, 1600)) is None  # no /proc/stat
+    steal, total = _cpu_times()
+    assert 0 <= steal <= total
