@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -150,7 +149,10 @@ def _cmd_bench(args) -> int:
     save = _bench_save_path(args.save) if args.save else None  # before minutes of work
     rows = run_benchmarks(args.which, n_events=args.events)
     if save is not None:
-        _write_json_atomically(save, rows)
+        from eventkit.h5out import written_atomically
+
+        with written_atomically(save) as tmp:
+            tmp.write_text(json.dumps(rows, indent=1) + "\n")
     if args.markdown:
         from eventkit.benchmarks import summary_markdown
 
@@ -178,16 +180,6 @@ def _bench_save_path(name: str) -> Path:
         raise EventkitError(f"--save {name}: folder {path.parent} does not exist; create it "
                             "first")
     return path
-
-
-def _write_json_atomically(path: Path, rows: list[dict]) -> None:
-    tmp = path.with_name(path.name + ".partial")
-    try:
-        tmp.write_text(json.dumps(rows, indent=1) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def _add_executor_flags(p) -> None:

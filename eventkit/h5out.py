@@ -8,8 +8,10 @@ half-written file ever carries the final name. Appending flushes at least every
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +43,31 @@ def compression_kwargs(name: str) -> dict[str, Any]:
 def partial_path(path: Path) -> Path:
     """The temporary name a file is written under: ``<path>.partial``."""
     return path.with_name(path.name + PARTIAL_SUFFIX)
+
+
+@contextlib.contextmanager
+def written_atomically(path: str | os.PathLike) -> Iterator[Path]:
+    """Write a file under its temporary name: yields ``<path>.partial``, renamed to ``path``
+    when the block ends and deleted when it raises, so neither a half-written file nor a
+    temporary one is left behind.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> out = Path(tempfile.mkdtemp()) / "rows.json"
+    >>> with written_atomically(out) as tmp:
+    ...     _ = tmp.write_text("[]")
+    >>> out.read_text(), partial_path(out).exists()
+    ('[]', False)
+    """
+    path = Path(path)
+    tmp = partial_path(path)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def check_output_path(path: str | os.PathLike, *, force: bool) -> Path:

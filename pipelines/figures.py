@@ -49,7 +49,7 @@ from matplotlib.patches import Circle
 
 from eventkit._version import __version__
 from eventkit.errors import EventkitError
-from eventkit.h5out import PARTIAL_SUFFIX
+from eventkit.h5out import written_atomically
 from eventkit.headmotion import HeadMotion, analyse_head_motion
 from eventkit.recording import Recording
 
@@ -718,13 +718,8 @@ def plot_control(track: ControlTrack) -> Figure:
 
 def _save(fig: Figure, path: Path, metadata: dict[str, str]) -> None:
     """Write ``fig`` as PNG under a temporary name, then rename it to ``path``."""
-    tmp = path.with_name(path.name + PARTIAL_SUFFIX)
-    try:
+    with written_atomically(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI, metadata=metadata)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def _open_replay(replay_path: Path, recording_path: Path):

@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from eventkit.errors import EventkitError
+from eventkit.h5out import written_atomically
 from eventkit.recording import Recording
 from pipelines.headmotion import GROUP as HEADMOTION_GROUP
 from pipelines.headmotion import gait_frequency_hz, headmotion_group
@@ -525,16 +526,11 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike) -> Path:
                             f"name the file .csv or .json")
     if not path.parent.is_dir():
         raise EventkitError(f"{path}: folder {path.parent} does not exist; create it first")
-    tmp = path.with_name(path.name + ".partial")
-    try:
+    with written_atomically(path) as tmp:
         if ext == ".csv":
             df.to_csv(tmp, index=False)
         else:
             records = [{k: _json_value(v) for k, v in r.items()}
                        for r in df.to_dict(orient="records")]
             tmp.write_text(json.dumps(records, indent=1, allow_nan=False) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path

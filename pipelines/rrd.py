@@ -43,7 +43,7 @@ import rerun.blueprint as rrb
 from eventkit.config import from_jsonable
 from eventkit.errors import CorruptFileError, EventkitError, OutputExistsError
 from eventkit.events import EVENT_DTYPE
-from eventkit.h5out import partial_path
+from eventkit.h5out import written_atomically
 from eventkit.importers import detect_format
 from eventkit.recording import Recording, is_recording
 from eventkit.snn import HoughSNN, SNNConfig
@@ -734,26 +734,20 @@ def write_rrd(recording_path: str | os.PathLike, replay_path: str | os.PathLike,
     t_limit = None if max_slots is None else int(max_slots) * slot_us
     series = _series(replay, world, t_limit)
 
-    tmp = partial_path(rrd_path)
     rec = rr.RecordingStream("eventkit", send_properties=True)
     rec.set_log_time_enabled(False)  # wall-clock logging time means nothing here: one timeline
     rec.set_log_tick_enabled(False)
-    rec.save(tmp, default_blueprint=blueprint(world=world.truth is not None,
-                                              series=set(series)))
-    ok = False
-    try:
-        rec.send_recording_name(recording_path.name)
-        log_static(rec, world, set(series))
-        log_series(rec, series)
-        _log_slots(rec, recording_path, replay, world, slot_us, max_slots)
-        rec.flush()
-        ok = True
-    finally:
-        rec.disconnect()
-        if ok:
-            os.replace(tmp, rrd_path)
-        else:
-            tmp.unlink(missing_ok=True)
+    with written_atomically(rrd_path) as tmp:
+        rec.save(tmp, default_blueprint=blueprint(world=world.truth is not None,
+                                                  series=set(series)))
+        try:
+            rec.send_recording_name(recording_path.name)
+            log_static(rec, world, set(series))
+            log_series(rec, series)
+            _log_slots(rec, recording_path, replay, world, slot_us, max_slots)
+            rec.flush()
+        finally:
+            rec.disconnect()  # the stream lets go of the file before it is renamed or deleted
     return rrd_path
 
 

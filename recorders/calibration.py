@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from eventkit.h5out import written_atomically
 from eventkit.headmotion import analyse_head_motion, fit_camera_offset_model
 from recorders.headangle import HeadAngle
 from recorders.physics import SimConfig, SnakeSim
@@ -96,9 +97,8 @@ def calibrate(config: SimConfig, *, duration_s: float = 40.0, settle_s: float = 
     if use_cache:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".partial")
-            tmp.write_text(json.dumps(result))
-            os.replace(tmp, path)
+            with written_atomically(path) as tmp:
+                tmp.write_text(json.dumps(result))
         except OSError:
             pass  # no writable cache: the calibration is simply recomputed next time
     return result
