@@ -85,7 +85,21 @@ def check_output_path(path: str | os.PathLike, *, force: bool) -> Path:
     return path
 
 
-class H5Output:
+class KeepOnSuccess:
+    """A ``with`` block over a writer with ``close()`` and ``discard()``: the file is kept
+    (closed under its final name) when the block ends, discarded when it raises."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.close()
+        else:
+            self.discard()
+
+
+class H5Output(KeepOnSuccess):
     """An HDF5 file written under a temporary name, with appendable 1-D/N-D datasets.
 
     Parameters
@@ -189,12 +203,3 @@ class H5Output:
             finally:
                 self.tmp_path.unlink(missing_ok=True)
                 self.closed = True
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is None:
-            self.close()
-        else:
-            self.discard()

@@ -29,7 +29,7 @@ import numpy as np
 from eventkit._version import __version__
 from eventkit.errors import CorruptFileError, EventkitError, NotARecordingError
 from eventkit.events import EVENT_DTYPE, check_bounds, check_monotonic
-from eventkit.h5out import H5Output
+from eventkit.h5out import H5Output, KeepOnSuccess
 from eventkit.schema import (
     EVENT_FIELDS,
     MS_TO_IDX_DTYPE,
@@ -39,7 +39,7 @@ from eventkit.schema import (
 )
 
 
-class RecordingWriter:
+class RecordingWriter(KeepOnSuccess):
     """Stream events (and other groups) into a recording file.
 
     Parameters
@@ -153,15 +153,6 @@ class RecordingWriter:
     def discard(self) -> None:
         """Abandon the file: nothing is left under the final or the temporary name."""
         self.out.discard()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is None:
-            self.close()
-        else:
-            self.discard()
 
 
 def is_recording(path) -> bool:

@@ -206,6 +206,19 @@ def check_size_args(path: pathlib.Path, width: int | None, height: int | None) -
             )
 
 
+def faery_events(stream: Iterable[np.ndarray],
+                 failure: Callable[[int, Exception], Exception]) -> Iterator[np.ndarray]:
+    """Convert the packets of a faery stream; if faery fails after ``done`` events, raise
+    ``failure(done, error)`` (an :class:`~eventkit.errors.EventkitError` naming the file)."""
+    done = 0
+    try:
+        for packet in stream:
+            done += len(packet)
+            yield events_from_faery(packet)
+    except Exception as e:
+        raise failure(done, e) from e
+
+
 def events_from_faery(packet: np.ndarray) -> np.ndarray:
     """Convert a faery event array (``t`` u64, ``x``, ``y`` u16, ``on`` bool) to ours.
 

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from eventkit.errors import CorruptFileError, UnsupportedFormatError
-from eventkit.importers._base import EventSource, events_from_faery, resolve_size
+from eventkit.importers._base import EventSource, faery_events, resolve_size
 
 MAGIC = b"#!AER-DAT4.0"
 """First bytes of an AEDAT 4.0 file."""
@@ -108,13 +108,6 @@ def _read(path: pathlib.Path, track_id: int, chunk_size: int) -> Iterator[np.nda
     import faery
 
     stream = faery.events_stream_from_file(path, track_id=track_id, file_type="aedat")
-    done = 0
-    try:
-        for packet in stream:
-            done += len(packet)
-            yield events_from_faery(packet)
-    except Exception as e:
-        raise CorruptFileError(
-            f"{path}: AEDAT 4.0 decoding failed after {done} events ({e}); the file is "
-            "truncated or corrupt"
-        ) from e
+    yield from faery_events(stream, lambda done, e: CorruptFileError(
+        f"{path}: AEDAT 4.0 decoding failed after {done} events ({e}); the file is "
+        "truncated or corrupt"))

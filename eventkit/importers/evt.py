@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eventkit.errors import CorruptFileError, OutOfBoundsError, UnsupportedFormatError
-from eventkit.importers._base import EventSource, events_from_faery, resolve_size
+from eventkit.importers._base import EventSource, faery_events, resolve_size
 
 VERSIONS = {"2": "evt2", "2.0": "evt2", "3": "evt3", "3.0": "evt3", "2.1": "evt2.1",
             "evt2": "evt2", "evt2.0": "evt2", "evt3": "evt3", "evt3.0": "evt3",
@@ -145,18 +145,14 @@ def _read(path: pathlib.Path, version: str, size: tuple[int, int], size_from_cal
 
     stream = faery.events_stream_from_file(path, dimensions_fallback=size,
                                            version_fallback=version, file_type="evt")
-    done = 0
-    try:
-        for packet in stream:
-            done += len(packet)
-            yield events_from_faery(packet)
-    except Exception as e:
+
+    def failure(done: int, e: Exception) -> Exception:
         if "overflow" in str(e) and size_from_caller:
-            raise OutOfBoundsError(
+            return OutOfBoundsError(
                 f"{path}: an event after the first {done} lies outside the {size[0]}x{size[1]} "
-                f"sensor given by --width/--height ({e}); pass the right size{SIZE_HINT}"
-            ) from e
-        raise CorruptFileError(
+                f"sensor given by --width/--height ({e}); pass the right size{SIZE_HINT}")
+        return CorruptFileError(
             f"{path}: {version.upper()} decoding failed after {done} events ({e}); the file "
-            "is truncated or corrupt"
-        ) from e
+            "is truncated or corrupt")
+
+    yield from faery_events(stream, failure)
