@@ -122,7 +122,7 @@ def run_processes(tasks: Sequence[Task], workers: int | None, bar,
     return [results[i] for i in range(len(tasks))]
 
 
-def _local_worker_config(config) -> dict:
+def _local_worker_config() -> dict:
     """Dask settings for the workers of our LocalCluster (a remote cluster keeps its own).
 
     Measured on a 60 s replay (docs/performance.md): Dask's default
@@ -130,7 +130,9 @@ def _local_worker_config(config) -> dict:
     once, so every window's NumPy temporaries fault their pages in again (130,000 page faults,
     +0.4–0.6 s), and its statistical profiler, sampling the task's stack every 10 ms, costs
     another 8 %. Replay's memory is bounded by the window, so neither buys anything here."""
-    environ = dict(config.get("distributed.nanny.pre-spawn-environ"))
+    import dask
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
     environ.pop("MALLOC_TRIM_THRESHOLD_", None)
     return {"distributed.nanny.pre-spawn-environ": environ,
             "distributed.worker.profile.enabled": False}
@@ -144,7 +146,7 @@ def run_dask(tasks: Sequence[Task], workers: int | None, scheduler: str | None,
 
     cluster = None
     if scheduler is None:
-        with dask.config.set(_local_worker_config(dask.config)):
+        with dask.config.set(_local_worker_config()):
             cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1,
                                    processes=True, dashboard_address=None, host="127.0.0.1")
     try:
