@@ -62,9 +62,10 @@ def is_complete(path: Path) -> bool:
         return False
 
 
-def build_suite(name: str, out_dir, *, force: bool = False,
+def build_suite(name: str, out_dir, *, force: bool = False, dvs: str = "clean",
                 log: Callable[[str], None] = print) -> list[Path]:
-    """Record every entry of suite ``name`` into ``out_dir`` (complete files are skipped)."""
+    """Record every entry of suite ``name`` into ``out_dir`` (complete files are skipped),
+    with the DVS emulator preset ``dvs`` (``clean`` or ``realistic``)."""
     from recorders.loop import RecordConfig, record
 
     out_dir = Path(out_dir)
@@ -76,7 +77,8 @@ def build_suite(name: str, out_dir, *, force: bool = False,
         if is_complete(path) and not force:
             log(f"skip {path} (complete)")
             continue
-        config = RecordConfig(scene=entry.scene, seed=entry.seed, duration_s=entry.duration_s)
+        config = RecordConfig(scene=entry.scene, seed=entry.seed, duration_s=entry.duration_s,
+                              dvs=dvs)
         result = record(config, path, force=True)
         log(result.summary())
     return paths

@@ -12,8 +12,11 @@ class Camera:
 
     Notes
     -----
-    Pixel origin at the top-left, ``x`` to the right, ``y`` down. The field of view applies
-    to the width (and, for the square DVS128, to the height too).
+    Pixel origin at the top-left, ``x`` to the right, ``y`` down, in pixel-index
+    coordinates: the centre of pixel ``i`` is at ``i`` (as events carry their addresses), so
+    the sensor spans ``−0.5 … width − 0.5`` and the optical axis falls between the two middle
+    pixels, at 63.5 on a DVS128 (the paper writes 64). The field of view applies to the width
+    (and, for the square DVS128, to the height too).
 
     Examples
     --------
@@ -35,5 +38,10 @@ class Camera:
 
     @property
     def cx(self) -> float:
-        """Column of the optical axis, px from the left edge (64 on a DVS128)."""
-        return self.width / 2
+        """Column of the optical axis in pixel-index coordinates (63.5 on a DVS128)."""
+        return (self.width - 1) / 2
+
+    @property
+    def cy(self) -> float:
+        """Row of the optical axis in pixel-index coordinates (63.5 on a DVS128)."""
+        return (self.height - 1) / 2

@@ -349,6 +349,8 @@ def _add_dataset(sub) -> None:
     b.add_argument("name", help="suite name: paper or random-20 (datasets/suites.json)")
     b.add_argument("--out", required=True, help="folder for the recordings")
     b.add_argument("--force", action="store_true", help="record complete files again")
+    b.add_argument("--dvs", default="clean", choices=("clean", "realistic"),
+                   help="DVS emulator preset (default clean)")
     b.set_defaults(func=_cmd_dataset_build)
     e = dsub.add_parser("eval", help="replay a folder of recordings and print its metrics")
     e.add_argument("folder", metavar="DIR")
@@ -362,7 +364,7 @@ def _add_dataset(sub) -> None:
 def _cmd_dataset_build(args) -> int:
     from datasets.suites import build_suite
 
-    build_suite(args.name, args.out, force=args.force)
+    build_suite(args.name, args.out, force=args.force, dvs=args.dvs)
     return 0
 
 

@@ -42,7 +42,29 @@ class DepthConfig:
 
     speed_m_s: float = 0.04
     """Forward speed ``v``, m/s (paper, Sect. 6: 0.04 m/s; Algorithm 3's header "0.4" is a
-    slip)."""
+    slip). The recorder replaces it with its own gait calibration's speed unless
+    ``--set depth.speed_m_s=...`` says otherwise."""
+    off_axis: bool = True
+    """Robust: correct each width for the pole's bearing before the fit (ours): off the
+    optical axis at bearing ``φ`` a pole of distance ``D`` images ``fW/(D·cos²φ)`` px wide,
+    and the head's ±20° yaw swings ``φ`` with the gait; the fit runs on ``w·cos²φ = fW/D``,
+    smooth in time, and the depth reported is ``D·cos φ``, the distance along the optical
+    axis (Eq. 3's ``d``). The approach speed along the line of sight is the forward speed
+    times ``cos`` of the window's mean bearing."""
+    recent_s: float = 1.0
+    """Robust: the distance is Eq. 3 with the scale ``f·W = −v/β`` from the window's fit
+    and the mean ``1/w`` of the last this many seconds of inlier widths (ours; 0: the fit's
+    own value at the last sample, ``−v·α/β``). The fit's slope averages the speed's
+    variations over the whole window, while its end value follows them."""
+    gate_frac: float = 0.25
+    """Robust and Eq. 4: a width (bearing-corrected) further than this share from the median
+    of the last 20 is refused as a wrong pairing (ours; a real pole's corrected width changes
+    by under 3 % in a second; measured, 10 % of the near-range widths of paper case 2 are a
+    pole's edge paired with something else). 0 disables."""
+    fov_deg: float = 65.0
+    """Horizontal field of view, deg (for the bearing; the camera's)."""
+    sensor_width: int = 128
+    """Sensor width, px (for the bearing; the optical axis at ``(width − 1)/2``)."""
     spacing: int = 10
     """Eq. 4: detections between the two compared (paper, Sect. 5: "the interval is 10")."""
     window_s: float = 10.0
@@ -50,7 +72,7 @@ class DepthConfig:
     ≈ 0.08 px/s, so the slope needs seconds of data; DESIGN.md, "Depth resolution")."""
     min_points: int = 20
     """Robust: fewest detections in the window for an estimate (ours)."""
-    min_span_s: float = 1.0
+    min_span_s: float = 4.0
     """Robust: shortest time spanned by the window's detections, s (ours)."""
     outlier_px: float = 3.0
     """Robust: detections whose width is further than this many robust standard deviations
@@ -58,6 +80,12 @@ class DepthConfig:
     before refitting (ours; a wrong pairing gives a wrong width)."""
 
     def __post_init__(self) -> None:
+        if isinstance(self.gate_frac, bool) or not (isinstance(self.gate_frac, int | float)
+                                                    and 0 <= self.gate_frac < math.inf):
+            raise ConfigError(f"depth.gate_frac={self.gate_frac!r}: must be a number >= 0")
+        if isinstance(self.recent_s, bool) or not (isinstance(self.recent_s, int | float)
+                                                   and 0 <= self.recent_s < math.inf):
+            raise ConfigError(f"depth.recent_s={self.recent_s!r}: must be a number >= 0, s")
         for name in ("speed_m_s", "window_s", "outlier_px"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
@@ -69,7 +97,12 @@ class DepthConfig:
                 f"depth.min_span_s={self.min_span_s!r}: must lie in [0, window_s="
                 f"{self.window_s})"
             )
-        for name, lo in (("spacing", 1), ("min_points", 3)):
+        if not isinstance(self.off_axis, bool):
+            raise ConfigError(f"depth.off_axis={self.off_axis!r}: must be true or false")
+        if isinstance(self.fov_deg, bool) or not (isinstance(self.fov_deg, int | float)
+                                                  and 0 < self.fov_deg < 180):
+            raise ConfigError(f"depth.fov_deg={self.fov_deg!r}: must lie in (0, 180) deg")
+        for name, lo in (("spacing", 1), ("min_points", 3), ("sensor_width", 2)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
                 raise ConfigError(f"depth.{name}={v!r}: must be an integer >= {lo}")
@@ -139,34 +172,49 @@ def robust_distance(t_us, w, speed_m_s, *, outlier_px=3.0):
     >>> round(robust_distance(t, w, 0.04), 9)
     2.102
     """
+    fit = robust_fit(t_us, w, outlier_px=outlier_px)
+    if fit is None:
+        return math.nan
+    alpha, beta, _ = fit
+    d = -speed_m_s * alpha / beta
+    return d if math.isfinite(d) else math.nan
+
+
+def robust_fit(t_us, w, *, outlier_px=3.0):
+    """The weighted line ``1/w = α + β·(t − t_last)`` (t in s) with outliers refused.
+
+    Returns
+    -------
+    (alpha, beta, keep) or None
+        ``keep`` marks the samples of the final fit; None if the fitted width does not grow
+        (``β < 0`` and ``α > 0`` are required) or the fit is degenerate.
+    """
     t = np.asarray(t_us, np.float64)
     w = np.asarray(w, np.float64)
-    ok = np.isfinite(w) & (w > 0)
-    t, w = t[ok], w[ok]
-    if t.size < 3:
-        return math.nan
+    keep = np.isfinite(w) & (w > 0)
+    if keep.sum() < 3:
+        return None
     x = (t - t[-1]) * 1e-6
-    keep = np.ones(t.size, bool)
     for it in range(2):
         ab = _wls(x[keep], 1.0 / w[keep], w[keep] ** 4)
         if ab is None:
-            return math.nan
+            return None
         if it == 1:
             break
         # residuals in px: the fitted width against the measured one
         with np.errstate(divide="ignore", invalid="ignore"):
             fit_w = 1.0 / (ab[0] + ab[1] * x)
-        resid = np.where(np.isfinite(fit_w) & (fit_w > 0), w - fit_w, np.inf)
-        scale = max(1.4826 * float(np.median(np.abs(resid[np.isfinite(resid)]))), 0.1) \
-            if np.isfinite(resid).any() else 0.1
+            resid = np.where(keep & np.isfinite(fit_w) & (fit_w > 0), w - fit_w, np.inf)
+        finite = np.isfinite(resid)
+        scale = max(1.4826 * float(np.median(np.abs(resid[finite]))), 0.1) if finite.any() \
+            else 0.1
         keep = np.abs(resid) <= outlier_px * scale
         if keep.sum() < 3:
-            return math.nan
+            return None
     alpha, beta = ab
     if not (beta < 0 and alpha > 0):
-        return math.nan
-    d = -speed_m_s * alpha / beta
-    return d if math.isfinite(d) else math.nan
+        return None
+    return alpha, beta, keep
 
 
 def _wls(x, y, wt):
@@ -184,6 +232,22 @@ def _wls(x, y, wt):
     return float(a), float(b)
 
 
+def bearing_rad(offset_px, *, fov_deg: float = 65.0, width: int = 128):
+    """Bearing of image column ``l`` from the optical axis, rad (+ right).
+
+    Examples
+    --------
+    >>> round(float(np.degrees(bearing_rad(127.5))), 9)   # 64 px right of the axis: the edge
+    32.5
+    """
+    focal = (width / 2) / math.tan(math.radians(fov_deg) / 2)
+    return np.arctan((np.asarray(offset_px, np.float64) - (width - 1) / 2) / focal)
+
+
+GATE_SAMPLES = 20
+"""Widths in the running median of :attr:`DepthConfig.gate_frac`."""
+
+
 @dataclass
 class DepthState:
     """Explicit state of :class:`DepthEstimator` (made by :meth:`DepthEstimator.reset`)."""
@@ -192,10 +256,17 @@ class DepthState:
     """Times of the retained detections, µs (the last ``spacing`` and the robust window)."""
     w: list = field(default_factory=list)
     """Their widths, px."""
+    phi: list = field(default_factory=list)
+    """Their bearings, rad (0 without ``off_axis``)."""
     count: int = 0
     """Detections seen so far (the paper's index ``i`` of the next one)."""
+    recent: list = field(default_factory=list)
+    """The last :data:`GATE_SAMPLES` corrected widths reported, accepted or not, px."""
     last_t: int | None = None
     """Time of the last detection, µs."""
+    fit: tuple | None = None
+    """The last robust fit: (time µs, distance along the line of sight m, approach speed
+    m/s), for detections that bring no width (one edge in view)."""
 
 
 class DepthEstimator:
@@ -209,7 +280,10 @@ class DepthEstimator:
     -----
     ``distance`` (Eq. 4) is defined from the ``spacing``-th detection on (``i ≥ 10``, counting
     from 0) where the width grew; ``distance_robust`` once the window holds ``min_points``
-    detections spanning ``min_span_s``. Elsewhere the fields are NaN, never inf.
+    detections spanning ``min_span_s``. Elsewhere the fields are NaN, never inf. A detection
+    made from one edge (``edges = 1``: its width is the track's, not a measurement) enters
+    neither estimator: Eq. 4 gives NaN there and the robust estimate is the last fit carried
+    forward at the approach speed.
 
     Examples
     --------
@@ -217,6 +291,7 @@ class DepthEstimator:
     >>> poles = np.zeros(12, POLE_DTYPE)
     >>> poles["t"] = np.arange(12) * 500_000
     >>> poles["width"] = 4.0 + 0.1 * np.arange(12)   # grows 1 px in 10 detections (5 s)
+    >>> poles["offset"], poles["edges"] = 63.5, 2      # on the optical axis
     >>> out = DepthEstimator().process(poles)
     >>> bool(np.isnan(out["distance"][:10]).all()), round(float(out["distance"][10]), 9)
     (True, 0.8)
@@ -236,7 +311,8 @@ class DepthEstimator:
         Parameters
         ----------
         poles : (N,) structured ndarray with fields ``t`` (µs) and ``width`` (px)
-            Usually :data:`~eventkit.pole.POLE_DTYPE`, in time order.
+            Usually :data:`~eventkit.pole.POLE_DTYPE`, in time order; ``offset`` (px) and
+            ``edges`` are used when present.
         until : int, optional
             Accepted for the stage protocol's uniformity; nothing is ever pending here.
 
@@ -254,30 +330,73 @@ class DepthEstimator:
         st = self.state
         check_monotonic(poles["t"], previous=st.last_t, where="depth: poles")
         out = np.empty(poles.size, DEPTH_DTYPE)
-        window_us = cfg.window_s * 1e6
-        for n, (t, w) in enumerate(zip(poles["t"].tolist(), poles["width"].tolist(),
-                                       strict=True)):
-            st.t.append(t)
-            st.w.append(w)
-            # keep the robust window and at least spacing+1 detections
-            while len(st.t) > cfg.spacing + 1 and st.t[0] <= t - window_us:
-                del st.t[0], st.w[0]
-            d_paper = math.nan
-            if st.count >= cfg.spacing:
-                d_paper = float(paper_distance(t, w, st.t[-1 - cfg.spacing],
-                                               st.w[-1 - cfg.spacing], cfg.speed_m_s))
-            i0 = 0
-            while st.t[i0] <= t - window_us:
-                i0 += 1
-            d_rob = math.nan
-            if (len(st.t) - i0 >= cfg.min_points
-                    and (t - st.t[i0]) * 1e-6 >= cfg.min_span_s):
-                d_rob = robust_distance(np.array(st.t[i0:]), np.array(st.w[i0:]),
-                                        cfg.speed_m_s, outlier_px=cfg.outlier_px)
-            out[n] = (t, d_paper, d_rob)
-            st.count += 1
+        if cfg.off_axis and "offset" in names:
+            phi = bearing_rad(poles["offset"], fov_deg=cfg.fov_deg, width=cfg.sensor_width)
+        else:
+            phi = np.zeros(poles.size)
+        edges = poles["edges"] if "edges" in names else np.full(poles.size, 2)
+        for n, (t, w, p, e) in enumerate(zip(poles["t"].tolist(), poles["width"].tolist(),
+                                             phi.tolist(), edges.tolist(), strict=True)):
+            if e == 1 or not math.isfinite(p):
+                out[n] = (t, math.nan, self._carried(t, p))
+            else:
+                out[n] = (t, *self._measured(t, w, p))
             st.last_t = t
         return out
+
+    def _measured(self, t: int, w: float, phi: float) -> tuple[float, float]:
+        cfg = self.config
+        st = self.state
+        window_us = cfg.window_s * 1e6
+        corrected = w * math.cos(phi) ** 2
+        st.recent = (st.recent + [corrected])[-GATE_SAMPLES:]
+        if len(st.recent) >= GATE_SAMPLES // 4 and cfg.gate_frac > 0:
+            med = float(np.median(st.recent))
+            if abs(corrected - med) > cfg.gate_frac * med:
+                return math.nan, self._carried(t, phi)  # a wrong pairing, not the pole
+        st.t.append(t)
+        st.w.append(w)
+        st.phi.append(phi)
+        # keep the robust window and at least spacing+1 detections
+        while len(st.t) > cfg.spacing + 1 and st.t[0] <= t - window_us:
+            del st.t[0], st.w[0], st.phi[0]
+        d_paper = math.nan
+        if st.count >= cfg.spacing:
+            d_paper = float(paper_distance(t, w, st.t[-1 - cfg.spacing],
+                                           st.w[-1 - cfg.spacing], cfg.speed_m_s))
+        st.count += 1
+        i0 = 0
+        while st.t[i0] <= t - window_us:
+            i0 += 1
+        if not (len(st.t) - i0 >= cfg.min_points and (t - st.t[i0]) * 1e-6 >= cfg.min_span_s):
+            return d_paper, math.nan
+        phis = np.array(st.phi[i0:])
+        speed = cfg.speed_m_s * math.cos(float(np.mean(phis)))  # along the line of sight
+        widths = np.array(st.w[i0:]) * np.cos(phis) ** 2       # fW / D: no swing left
+        ts = np.array(st.t[i0:])
+        fit = robust_fit(ts, widths, outlier_px=cfg.outlier_px)
+        if fit is None:
+            return d_paper, math.nan
+        alpha, beta, keep = fit
+        dist = -speed * alpha / beta
+        recent = keep & (ts > t - cfg.recent_s * 1e6)
+        if cfg.recent_s > 0 and recent.any():
+            # Eq. 3 with the fitted scale f·W = −v/β and the latest widths, at their mean
+            # time, moved on to now at the approach speed (ours)
+            lag_s = (t - float(np.mean(ts[recent]))) * 1e-6
+            dist = -speed / beta * float(np.mean(1.0 / widths[recent])) - speed * lag_s
+        if not math.isfinite(dist):
+            return d_paper, math.nan
+        st.fit = (t, dist, speed)
+        return d_paper, dist * math.cos(phi)
+
+    def _carried(self, t: int, phi: float) -> float:
+        """The last robust fit carried forward to ``t`` at its approach speed (NaN if none,
+        or older than the window)."""
+        fit = self.state.fit
+        if fit is None or not math.isfinite(phi) or (t - fit[0]) * 1e-6 > self.config.window_s:
+            return math.nan
+        return (fit[1] - fit[2] * (t - fit[0]) * 1e-6) * math.cos(phi)
 
     def finish(self) -> np.ndarray:
         """Nothing is pending: every detection got its row in :meth:`process`."""

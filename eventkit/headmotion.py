@@ -63,7 +63,14 @@ class HeadMotion:
 
 @dataclass(frozen=True, kw_only=True)
 class CameraOffsetModel:
-    """Eq. 5: the camera's lateral offset ``y = a·sin θ_head + b``."""
+    """Eq. 5 with a phase term: ``y = a·sin θ(t) + c·sin θ(t − lag) + b``.
+
+    ``c = 0`` is the paper's Eq. 5. The head's sideways offset and its angle swing at the
+    gait's frequency but not in phase (the head slides sideways while it yaws): measured on
+    our snake, ``y`` lags ``sin θ`` by 0.95 s of the 3.1 s period, so Eq. 5 alone leaves an
+    RMS residual of 0.071 m of the 0.106 m swing; the term in ``θ`` a quarter period earlier
+    (``lag``) takes it to 0.011 m.
+    """
 
     a: float
     """m per unit of ``sin θ_head`` (paper: −0.124)."""
@@ -73,10 +80,13 @@ class CameraOffsetModel:
     """RMS of the fit's residuals, m."""
     n: int
     """Samples used."""
+    c: float = 0.0
+    """m per unit of ``sin θ_head(t − lag)`` (ours; 0 in the paper's Eq. 5)."""
 
-    def __call__(self, head_angle_rad):
-        """The modelled camera offset, m, for head angles in rad."""
-        return self.a * np.sin(np.asarray(head_angle_rad, np.float64)) + self.b
+    def __call__(self, head_angle_rad, head_angle_lag_rad=0.0):
+        """The modelled camera offset, m, for head angles (and lagged ones) in rad."""
+        return (self.a * np.sin(np.asarray(head_angle_rad, np.float64)) + self.b
+                + self.c * np.sin(np.asarray(head_angle_lag_rad, np.float64)))
 
 
 def _as_series(t_us, y, where: str):
@@ -252,8 +262,9 @@ def analyse_head_motion(t_us, y, *, detrend: bool = True, min_frequency_hz: floa
                       reconstructed=recon)
 
 
-def fit_camera_offset_model(head_angle_rad, lateral_m) -> CameraOffsetModel:
-    """Least-squares fit of Eq. 5, ``y = a·sin θ_head + b``.
+def fit_camera_offset_model(head_angle_rad, lateral_m,
+                            head_angle_lag_rad=None) -> CameraOffsetModel:
+    """Least-squares fit of Eq. 5, ``y = a·sin θ_head + b`` (``+ c·sin θ_lag`` if given).
 
     Parameters
     ----------
@@ -261,6 +272,9 @@ def fit_camera_offset_model(head_angle_rad, lateral_m) -> CameraOffsetModel:
         Head angle, rad (the angle the controller will be given).
     lateral_m : (N,) float ndarray
         The camera's lateral offset, m, + to the right.
+    head_angle_lag_rad : (N,) float ndarray, optional
+        The head angle a fixed lag earlier at each sample (the phase term; see
+        :class:`CameraOffsetModel`). Omitted: the paper's Eq. 5, ``c = 0``.
 
     Returns
     -------
@@ -275,16 +289,21 @@ def fit_camera_offset_model(head_angle_rad, lateral_m) -> CameraOffsetModel:
     """
     th = np.asarray(head_angle_rad, np.float64)
     y = np.asarray(lateral_m, np.float64)
-    if th.ndim != 1 or th.shape != y.shape:
+    lag = None if head_angle_lag_rad is None else np.asarray(head_angle_lag_rad, np.float64)
+    if th.ndim != 1 or th.shape != y.shape or (lag is not None and lag.shape != th.shape):
         raise EventkitError(f"headmotion: angles and offsets must be 1-D of one length, got "
                             f"{th.shape}, {y.shape}")
     ok = np.isfinite(th) & np.isfinite(y)
+    if lag is not None:
+        ok &= np.isfinite(lag)
     s = np.sin(th[ok])
-    if ok.sum() < 2 or np.ptp(s) == 0:
+    if ok.sum() < 3 or np.ptp(s) == 0:
         raise EventkitError("headmotion: the head angle must vary to fit y = a sin(theta) + b "
                             f"({int(ok.sum())} finite samples)")
-    a = np.stack([s, np.ones_like(s)], axis=1)
+    cols = [s, np.ones_like(s)] + ([] if lag is None else [np.sin(lag[ok])])
+    a = np.stack(cols, axis=1)
     coef, *_ = np.linalg.lstsq(a, y[ok], rcond=None)
     resid = y[ok] - a @ coef
     return CameraOffsetModel(a=float(coef[0]), b=float(coef[1]),
-                             rms_residual_m=float(np.sqrt(np.mean(resid ** 2))), n=int(ok.sum()))
+                             rms_residual_m=float(np.sqrt(np.mean(resid ** 2))), n=int(ok.sum()),
+                             c=float(coef[2]) if lag is not None else 0.0)

@@ -15,7 +15,13 @@ from typing import Any
 import numpy as np
 
 from eventkit.camera import Camera
-from eventkit.control import CONTROL_DTYPE, ControlConfig, Controller, control_inputs
+from eventkit.control import (
+    CONTROL_DTYPE,
+    ControlConfig,
+    Controller,
+    HeadHistory,
+    control_inputs,
+)
 from eventkit.depth import DEPTH_DTYPE, DepthConfig, DepthEstimator
 from eventkit.errors import ConfigError
 from eventkit.events import SPIKE_DTYPE
@@ -59,7 +65,7 @@ def default_configs(width: int = 128, height: int = 128, fov_deg: float = 65.0) 
         "snn": SNNConfig(),
         "framehough": FrameHoughConfig(sensor_width=width, sensor_height=height),
         "pole": PoleConfig.for_camera(camera),
-        "depth": DepthConfig(),
+        "depth": DepthConfig(fov_deg=fov_deg, sensor_width=width),
         "control": ControlConfig(fov_deg=fov_deg, width=width),
     }
 
@@ -96,6 +102,7 @@ class Perception:
         self._pole = PoleDetector(self.configs["pole"]) if depth >= 1 else None
         self._depth = DepthEstimator(self.configs["depth"]) if depth >= 2 else None
         self._control = Controller(self.configs["control"]) if depth >= 3 else None
+        self._head = HeadHistory()
 
     @property
     def groups(self) -> list[str]:
@@ -109,6 +116,7 @@ class Perception:
         for stage in (self._lines, self._pole, self._depth, self._control):
             if stage is not None:
                 stage.reset()
+        self._head = HeadHistory()
 
     def process(self, events: np.ndarray, *, until: int | None = None, head_t_us=None,
                 head_angle_rad=None) -> dict[str, np.ndarray]:
@@ -121,7 +129,7 @@ class Perception:
             lines = self._lines.process(events)
         else:
             lines = self._lines.process(events, until=until)
-        return self._downstream(lines, until, head_t_us, head_angle_rad)
+        return self._downstream(lines, until, head_t_us, head_angle_rad, events=events)
 
     def finish(self, *, head_t_us=None, head_angle_rad=None) -> dict[str, np.ndarray]:
         """End of stream: flush every stage and return the remaining rows."""
@@ -129,11 +137,11 @@ class Perception:
                                final=True)
         return out
 
-    def _downstream(self, lines, until, head_t, head_angle, final=False) -> dict:
+    def _downstream(self, lines, until, head_t, head_angle, final=False, events=None) -> dict:
         out = {self.detector_group: lines}
         if self._pole is None:
             return out
-        poles = self._pole.process(lines, until=until)
+        poles = self._pole.process(lines, until=until, events=events)
         if final:
             poles = np.concatenate([poles, self._pole.finish()])
         out["pole"] = poles
@@ -142,6 +150,10 @@ class Perception:
         depths = self._depth.process(poles)
         out["depth"] = depths
         if self._control is not None:
-            inputs = control_inputs(poles, depths, head_t, head_angle)
-            out["control"] = self._control.process(inputs)
+            self._head.extend(head_t, head_angle)
+            lag_us = int(round(self._control.config.model_lag_s * 1e6))
+            h = self._head if self._head.t.size else None
+            inputs = control_inputs(poles, depths, None if h is None else h.t,
+                                    None if h is None else h.angle, lag_us=lag_us)
+            out["control"] = self._control.process(inputs, until=until)
         return out

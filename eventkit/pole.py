@@ -27,19 +27,23 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
 from eventkit.camera import Camera
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
+from eventkit.lines import LINE_DTYPE, cluster_lines, extract_lines, line_column  # noqa: F401
+from eventkit.pole_robust import Track, robust_pole
 from eventkit.slots import advance, check_not_before, slot_runs
 
-POLE_DTYPE = np.dtype([("t", "<i8"), ("theta", "<f4"), ("width", "<f4"), ("offset", "<f4")])
+POLE_DTYPE = np.dtype([("t", "<i8"), ("theta", "<f4"), ("width", "<f4"), ("offset", "<f4"),
+                       ("edges", "u1")])
 """dtype of a pole detection: ``t`` µs (int64, end of the time slot, exclusive), ``theta``
 deg (float32, Hough angle of the centre line, 90 = vertical), ``width`` px (float32, distance
 between the two edges, perpendicular to them), ``offset`` px (float32, ``l``: the centre
-line's column at the reference row, from the left edge)."""
+line's column at the reference row, from the left edge), ``edges`` (uint8: 2 when both edges
+were measured in the slot; 1 when only one was in view and ``width`` is the track's, the
+robust method's one-edge mode)."""
 
 METHODS = ("paper", "robust")
 
@@ -81,23 +85,64 @@ class PoleConfig:
     """Robust: fewest spikes for a line cluster (ours; one spike is often noise)."""
     max_lines: int = 8
     """Robust: most line clusters extracted per polarity and slot (ours)."""
-    max_width_px: float = 60.0
-    """Robust: largest plausible width, px (ours; a 0.1 m pole is 20 px at 0.5 m, 60 px at
-    0.17 m, closer than the robot's head can approach)."""
+    max_width_px: float | None = None
+    """Robust: largest plausible width, px; None: the sensor's width less 2 px (ours; a
+    pole next to the lens fills the view, and the robot reaches it at widths of 40–90 px)."""
     max_tilt_deg: float = 45.0
     """Robust: largest tilt of the pole from vertical, deg (ours; a pole stands upright and
     the head's roll stays well below this)."""
     gate_column_px: float = 10.0
-    """Robust: largest distance of the centre column from the track's velocity-compensated
-    prediction, px, times √(slots since the last detection) (ours; a steady sweep is
-    predicted within a few px, the margin covers its reversals)."""
-    gate_width_frac: float = 0.5
-    """Robust: largest relative change of the width from the track's, plus 1 px (ours)."""
-    max_speed_px_s: float = 300.0
-    """Robust: fastest image motion of the pole a new track allows, px/s (ours; the real pen
-    sweeps reached ≈ 260 px/s, the simulated head yaw ≈ 70 px/s)."""
+    """Robust: a pair is consistent with the track if its column lies within this of the
+    track's prediction, px, times √(slots since the last report) (ours)."""
+    track_preference: float = 0.5
+    """Robust: a pair consistent with the track wins over a stronger one if it has at least
+    this share of the strongest pair's support (ours; clutter flickers, the pole stays)."""
+    replace_ratio: float = 0.5
+    """Robust: a pair inconsistent with a live track replaces it only with at least this
+    share of the track's last support (ours; when the pole's edge leaves the view, a weak
+    line elsewhere would otherwise pair with the edge still in view)."""
     track_timeout_slots: int = 10
-    """Robust: slots without a detection after which the track is dropped (ours; 0.5 s)."""
+    """Robust: slots without a report after which the track is dropped (ours; 0.5 s)."""
+    width_noise_px: float = 0.8
+    """Robust: standard deviation of one slot's width measurement, px (ours; measured on the
+    paper cases: the interquartile range of the per-slot width error is 0.5–0.7 px)."""
+    width_process: float = 0.01
+    """Robust: relative change of the width per slot that the width filter allows, as a
+    random-walk rate (ours; a near pole's width swings ±50 % over a gait period)."""
+    single_edge: bool = True
+    """Robust: report the pole from one edge and the track's width (``edges = 1``) when the
+    other edge is out of view (ours)."""
+    single_edge_margin_px: float = 8.0
+    """Robust: the track must place the other edge at least this far outside the sensor
+    for the one-edge mode, px (ours)."""
+    drift_prior_px_s: float = 300.0
+    """Robust: prior standard deviation of the pole's image speed, px/s, toward which the
+    measured drift is shrunk when few spikes span little time (ours; the real pen sweeps
+    reach ≈ 300 px/s, the simulated head yaw ≈ 100 px/s near the pole)."""
+    velocity_blend: float = 0.0
+    """Robust: the column velocity that moves a pair to the slot's end is this share of the
+    motion between the last two reports plus the rest of this slot's own drift (ours: the
+    network's spikes trail a fast edge, so the drift within one slot reads low; the motion
+    between slots lags half a slot at a reversal)."""
+    interior_ratio: float = 1.0
+    """Robust: a pair is refused if a near-parallel line between its edges has this share of
+    its support or more (ours; the paper's "no line between the two sides"); 1, the default,
+    disables it: the network's fans of lines and a near pole's shading put lines inside real
+    poles (measured: the paper cases' good rate drops by 1–4 points at 0.5)."""
+    interior_margin_px: float = 2.0
+    """Robust: lines within this of an edge do not count as inside, px (ours; the network
+    fires a fan of lines through each edge)."""
+    merge_moving: bool = True
+    """Robust: join the pieces of a fast-moving line that the cluster window cut apart
+    (:func:`eventkit.lines.merge_moving`; ours: at 250 px/s an edge crosses 12 px in a slot,
+    twice the window)."""
+    refine_events: bool = True
+    """Robust: refit the chosen pair's edges to the slot's events when the detector is given
+    them (:func:`eventkit.pole_refine.refine_pair`; ours)."""
+    refine_window_px: float = 2.5
+    """Robust: events within this of an edge's predicted column count for its fit, px."""
+    refine_min_events: int = 10
+    """Robust: fewest events per edge for the refit; fewer keep the network's edges."""
     drift_correction: bool = True
     """Robust: measure the width at one instant, using the edges' common drift over the slot
     (ours; the pole moves several px per slot)."""
@@ -105,12 +150,16 @@ class PoleConfig:
     """Robust: report the column at the slot's end (its ``t``) rather than its mid (ours)."""
 
     def __post_init__(self) -> None:
-        for name in ("slot_ms", "max_dtheta_deg", "min_width_px", "row", "max_width_px",
-                     "max_tilt_deg", "gate_column_px", "gate_width_frac", "max_speed_px_s"):
+        for name in ("slot_ms", "max_dtheta_deg", "min_width_px", "row", "max_tilt_deg",
+                     "gate_column_px", "track_preference", "width_noise_px", "width_process",
+                     "single_edge_margin_px", "drift_prior_px_s", "velocity_blend",
+                     "interior_ratio", "interior_margin_px", "replace_ratio",
+                     "refine_window_px"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float | np.number):
                 raise ConfigError(f"pole.{name}={value!r}: must be a number")
-        for name in ("drift_correction", "column_at_slot_end"):
+        for name in ("drift_correction", "column_at_slot_end", "single_edge", "merge_moving",
+                     "refine_events"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"pole.{name}={getattr(self, name)!r}: must be true or false")
         _positive(self, "slot_ms")
@@ -127,7 +176,7 @@ class PoleConfig:
         if not math.isfinite(self.row):
             raise ConfigError(f"pole.row={self.row!r}: must be a finite row, px")
         for name in ("sensor_width", "sensor_height", "min_support", "max_lines",
-                     "track_timeout_slots"):
+                     "track_timeout_slots", "refine_min_events"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ConfigError(f"pole.{name}={value!r}: must be an integer >= 1")
@@ -135,7 +184,11 @@ class PoleConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
                 raise ConfigError(f"pole.{name}={value!r}: must be an integer >= 0")
-        if not self.max_width_px > self.min_width_px:
+        if self.max_width_px is not None and (
+                isinstance(self.max_width_px, bool)
+                or not isinstance(self.max_width_px, int | float | np.number)):
+            raise ConfigError(f"pole.max_width_px={self.max_width_px!r}: must be a number")
+        if not self.width_limit_px > self.min_width_px:
             raise ConfigError(
                 f"pole.max_width_px={self.max_width_px!r}: must exceed min_width_px="
                 f"{self.min_width_px!r}"
@@ -143,8 +196,27 @@ class PoleConfig:
         if not (0 < self.max_tilt_deg <= 80):
             raise ConfigError(f"pole.max_tilt_deg={self.max_tilt_deg!r}: must lie in (0, 80]")
         _positive(self, "gate_column_px")
-        _positive(self, "gate_width_frac")
-        _positive(self, "max_speed_px_s")
+        _positive(self, "width_noise_px")
+        _positive(self, "width_process")
+        _positive(self, "drift_prior_px_s")
+        _positive(self, "refine_window_px")
+        if not (self.single_edge_margin_px >= 0 and math.isfinite(self.single_edge_margin_px)):
+            raise ConfigError(f"pole.single_edge_margin_px={self.single_edge_margin_px!r}: "
+                              "must be >= 0, px")
+        for name in ("velocity_blend", "interior_ratio", "replace_ratio"):
+            if not (0 <= getattr(self, name) <= 1):
+                raise ConfigError(f"pole.{name}={getattr(self, name)!r}: must lie in [0, 1]")
+        if not (self.interior_margin_px >= 0 and math.isfinite(self.interior_margin_px)):
+            raise ConfigError(f"pole.interior_margin_px={self.interior_margin_px!r}: "
+                              "must be >= 0, px")
+        if not (0 <= self.track_preference <= 1):
+            raise ConfigError(
+                f"pole.track_preference={self.track_preference!r}: must lie in [0, 1]")
+
+    @property
+    def width_limit_px(self) -> float:
+        """The largest width the robust method accepts, px (see :attr:`max_width_px`)."""
+        return float(self.sensor_width - 2 if self.max_width_px is None else self.max_width_px)
 
     @property
     def slot_us(self) -> int:
@@ -162,35 +234,6 @@ def _positive(cfg, name: str) -> None:
     value = getattr(cfg, name)
     if not (math.isfinite(value) and value > 0):
         raise ConfigError(f"pole.{name}={value!r}: must be a positive number")
-
-
-def line_column(theta_deg, rho, row):
-    """Column where the line ``x·sinθ + y·cosθ = ρ`` crosses ``row``.
-
-    Parameters
-    ----------
-    theta_deg, rho : float or ndarray
-        Hough angle (deg) and distance (px).
-    row : float
-        Image row, px.
-
-    Returns
-    -------
-    column : float or ndarray
-        ``(ρ − row·cosθ) / sinθ`` px; NaN where ``sinθ == 0`` (a horizontal line).
-
-    Examples
-    --------
-    >>> round(float(line_column(90.0, 40.0, 64.0)), 9)
-    40.0
-    >>> round(float(line_column(45.0, 64.0 * 2 ** 0.5, 64.0)), 6)   # x + y = 128 at y = 64
-    64.0
-    """
-    th = np.deg2rad(np.asarray(theta_deg, dtype=np.float64))
-    s = np.sin(th)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        col = np.where(s == 0.0, np.nan, (np.asarray(rho, np.float64) - row * np.cos(th)) / s)
-    return col[()] if np.ndim(col) == 0 else col
 
 
 def check_spikes(spikes: np.ndarray, where: str) -> None:
@@ -297,315 +340,6 @@ def paper_pole(theta, rho, polarity, *, max_dtheta_deg=5.0, min_width_px=2.0, ro
 
 
 # --------------------------------------------------------------------------------------
-# The robust method
-# --------------------------------------------------------------------------------------
-
-
-def _box_sum(h: np.ndarray, rt: int, rr: int) -> np.ndarray:
-    """Sum of ``h`` over the (2rt+1) x (2rr+1) window centred on each cell (zero padding)."""
-    n0, n1 = h.shape
-    p = np.zeros((n0 + 2 * rt + 1, n1 + 2 * rr + 1))  # np.pad costs more than the sums here
-    p[rt + 1:rt + 1 + n0, rr + 1:rr + 1 + n1] = h
-    c = p.cumsum(0).cumsum(1)
-    w0, w1 = 2 * rt + 1, 2 * rr + 1
-    return (c[w0:w0 + n0, w1:w1 + n1] - c[:n0, w1:w1 + n1]
-            - c[w0:w0 + n0, :n1] + c[:n0, :n1])
-
-
-def _box_region(h: np.ndarray, rt: int, rr: int, rows: slice, cols: slice) -> np.ndarray:
-    """:func:`_box_sum` of ``h``, but only for the cells ``[rows, cols]``.
-
-    Every cell a window there can reach lies in ``h`` widened by the radii, so the box sum of
-    that sub-array equals the full one on ``[rows, cols]``.
-    """
-    n0, n1 = h.shape
-    a, c = max(rows.start - rt, 0), max(cols.start - rr, 0)
-    sub = _box_sum(h[a:min(rows.stop + rt, n0), c:min(cols.stop + rr, n1)], rt, rr)
-    return sub[rows.start - a:rows.stop - a, cols.start - c:cols.stop - c]
-
-
-LINE_DTYPE = np.dtype([("theta", "<f8"), ("rho", "<f8"), ("support", "<f8"),
-                       ("t_mean", "<f8"), ("s_tt", "<f8"), ("s_tr", "<f8")])
-"""dtype of a line cluster (robust method): mean ``theta`` (deg) and ``rho`` (px) of its
-spikes, ``support`` (spike count, or summed weights), ``t_mean`` (µs, relative to the slot's
-start), and the
-centred sums ``s_tt = Σ(t − t̄)²`` (µs²) and ``s_tr = Σ(t − t̄)(ρ − ρ̄)`` (µs·px) from which
-the drift of ``ρ`` over the slot is estimated."""
-
-
-def cluster_lines(theta, rho, wt, rt, rr, min_support, max_lines) -> np.ndarray:
-    """Greedy non-maximum suppression in (θ, ρ): each spike's line number, or −1.
-
-    The plain NumPy reference of :func:`_cluster_kernel` (same arguments, same result).
-    """
-    labels = np.full(theta.size, -1, np.int64)
-    if not theta.size:
-        return labels
-    r0 = int(rho.min())
-    h = np.zeros((180, int(rho.max()) - r0 + 1), np.float64)
-    np.add.at(h, (theta, rho - r0), wt)
-    box = _box_sum(h, rt, rr)
-    for line in range(max_lines):
-        k = int(np.argmax(box))
-        if box.flat[k] < min_support:
-            break
-        tk, rk = divmod(k, h.shape[1])
-        member = ((labels < 0) & (np.abs(theta - tk) <= rt) & (np.abs(rho - r0 - rk) <= rr))
-        if not member.any():  # only round-off left in the histogram
-            break
-        labels[member] = line
-        np.add.at(h, (theta[member], rho[member] - r0), -wt[member])
-        # the removed spikes lie within the window around (tk, rk): only box cells within
-        # twice the radii of it change
-        rows = slice(max(tk - 2 * rt, 0), min(tk + 2 * rt + 1, h.shape[0]))
-        cols = slice(max(rk - 2 * rr, 0), min(rk + 2 * rr + 1, h.shape[1]))
-        box[rows, cols] = _box_region(h, rt, rr, rows, cols)
-    return labels
-
-
-@numba.njit(cache=True)
-def _cluster_kernel(theta, rho, wt, rt, rr, min_support, max_lines):
-    n = theta.size
-    labels = np.full(n, -1, np.int64)
-    r0 = rho.min()
-    n0, n1 = 180, rho.max() - r0 + 1
-    h = np.zeros((n0, n1))
-    for i in range(n):
-        h[theta[i], rho[i] - r0] += wt[i]
-    # integral image, then window sums: exact for integer weights, like the reference's
-    c = np.zeros((n0 + 1, n1 + 1))
-    for a in range(n0):
-        for b in range(n1):
-            c[a + 1, b + 1] = h[a, b] + c[a, b + 1] + c[a + 1, b] - c[a, b]
-    box = np.empty((n0, n1))
-    for a in range(n0):
-        a0, a1 = max(a - rt, 0), min(a + rt + 1, n0)
-        for b in range(n1):
-            b0, b1 = max(b - rr, 0), min(b + rr + 1, n1)
-            box[a, b] = c[a1, b1] - c[a0, b1] - c[a1, b0] + c[a0, b0]
-    for line in range(max_lines):
-        best, tk, rk = -np.inf, 0, 0
-        for a in range(n0):  # first maximum in row-major order, as np.argmax
-            for b in range(n1):
-                if box[a, b] > best:
-                    best, tk, rk = box[a, b], a, b
-        if best < min_support:
-            break
-        found = False
-        for i in range(n):
-            if (labels[i] < 0 and abs(theta[i] - tk) <= rt
-                    and abs(rho[i] - r0 - rk) <= rr):
-                labels[i] = line
-                h[theta[i], rho[i] - r0] -= wt[i]
-                found = True
-        if not found:
-            break
-        for a in range(max(tk - 2 * rt, 0), min(tk + 2 * rt + 1, n0)):
-            for b in range(max(rk - 2 * rr, 0), min(rk + 2 * rr + 1, n1)):
-                _box_cell(h, box, a, b, rt, rr)
-    return labels
-
-
-@numba.njit(cache=True)
-def _box_cell(h, box, a, b, rt, rr):
-    total = 0.0
-    for i in range(max(a - rt, 0), min(a + rt + 1, h.shape[0])):
-        for j in range(max(b - rr, 0), min(b + rr + 1, h.shape[1])):
-            total += h[i, j]
-    box[a, b] = total
-
-
-def extract_lines(theta, rho, t=None, weight=None, *, cluster_dtheta_deg=3,
-                  cluster_drho_px=3, min_support=2, max_lines=8):
-    """Group one polarity's spikes into lines by greedy non-maximum suppression.
-
-    Repeatedly take the (θ, ρ) window of ``(2·cluster_dtheta_deg+1) × (2·cluster_drho_px+1)``
-    cells holding the most unassigned spikes; its spikes form one line, with sub-pixel
-    ``θ`` and ``ρ`` the means of its spikes.
-
-    Parameters
-    ----------
-    theta, rho : (N,) int ndarray
-        Spike angles (deg, 0…179) and distances (px).
-    t : (N,) int ndarray, optional
-        Spike times, µs (for the drift statistics; zeros if omitted).
-    weight : (N,) ndarray, optional
-        Weight of each spike (default 1); e.g. the accumulator votes of frame-Hough lines
-        (:mod:`eventkit.framehough`). Supports and means are weighted.
-    cluster_dtheta_deg, cluster_drho_px, min_support, max_lines : int
-        See :class:`PoleConfig`.
-
-    Returns
-    -------
-    lines : (K,) structured ndarray of :data:`LINE_DTYPE`
-        Strongest first (ties: lowest θ, then lowest ρ of the window's centre).
-
-    Examples
-    --------
-    >>> lines = extract_lines(np.array([90, 90, 91, 30]), np.array([40, 41, 40, 5]))
-    >>> lines[["theta", "rho", "support"]].tolist()   # the lone spike at 30 deg is no line
-    [(90.33333333333333, 40.333333333333336, 3.0)]
-    """
-    theta = np.asarray(theta, np.int64)
-    rho = np.asarray(rho, np.int64)
-    tt = np.zeros(theta.size) if t is None else np.asarray(t, np.float64)
-    wt = np.ones(theta.size) if weight is None else np.asarray(weight, np.float64)
-    args = (theta, rho, wt, cluster_dtheta_deg, cluster_drho_px, float(min_support),
-            max_lines)
-    # the kernel's box sums are exact, hence equal to the reference's, for integer weights
-    exact = bool(np.all(wt == np.round(wt)) and np.all(np.abs(wt) < 2**40))
-    labels = _cluster_kernel(*args) if (exact and theta.size) else cluster_lines(*args)
-    out = []
-    for k in range(int(labels.max()) + 1 if labels.size else 0):
-        member = labels == k
-        r, tm, w = rho[member].astype(np.float64), tt[member], wt[member]
-        sw = w.sum()
-        rm, tmm = (w @ r) / sw, (w @ tm) / sw
-        dt = tm - tmm
-        out.append(((w @ theta[member]) / sw, rm, sw, tmm, float(w @ (dt * dt)),
-                    float(w @ (dt * (r - rm)))))
-    return np.array(out, dtype=LINE_DTYPE)
-
-
-@dataclass
-class _Track:
-    """The robust method's track of the pole across slots."""
-
-    slot: int
-    """Slot of the last detection."""
-    column: float
-    """Filtered centre column at the middle of that slot, px."""
-    velocity: float
-    """Column velocity, px per slot (0 until the second detection)."""
-    width: float
-    """Filtered width, px."""
-    hits: int = 1
-    """Detections so far; a track of one detection is tentative."""
-
-
-def _robust_candidates(lp: np.ndarray, lm: np.ndarray, cfg: PoleConfig) -> np.ndarray:
-    """Every admissible pairing of an ON line with an OFF line.
-
-    Returns
-    -------
-    (M, 6) float64 ndarray
-        theta (deg), width (px), column (px, at time ``t_mid``), support (the weaker line's),
-        total support, ``t_mid`` (µs from the slot's start: the mean of the two lines' mean
-        spike times).
-    """
-    if lp.size == 0 or lm.size == 0:
-        return np.empty((0, 6))
-    a, b = lp[:, None], lm[None, :]
-    shape = (lp.size, lm.size)
-    tc = (a["theta"] + b["theta"]) / 2
-    tmid = np.broadcast_to((a["t_mean"] + b["t_mean"]) / 2, shape)
-    ra = np.broadcast_to(a["rho"], shape)
-    rb = np.broadcast_to(b["rho"], shape)
-    if cfg.drift_correction:
-        # One drift of rho for both edges (a rigid pole), pooled from their spikes; each
-        # line's rho is moved from its own mean time to the pair's t_mid.
-        stt = a["s_tt"] + b["s_tt"]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            beta = np.where(stt > 0, (a["s_tr"] + b["s_tr"]) / stt, 0.0)
-        ra = ra + beta * (tmid - a["t_mean"])
-        rb = rb + beta * (tmid - b["t_mean"])
-    ca = line_column(np.broadcast_to(a["theta"], shape), ra, cfg.row)
-    cb = line_column(np.broadcast_to(b["theta"], shape), rb, cfg.row)
-    width = np.abs(ca - cb) * np.sin(np.deg2rad(tc))
-    col = (ca + cb) / 2
-    ok = ((np.abs(a["theta"] - b["theta"]) <= cfg.max_dtheta_deg)
-          & (np.abs(tc - 90) <= cfg.max_tilt_deg)
-          & (width >= cfg.min_width_px) & (width <= cfg.max_width_px)
-          & (col >= 0) & (col <= cfg.sensor_width - 1))
-    sup = np.broadcast_to(np.minimum(a["support"], b["support"]), shape)
-    tot = np.broadcast_to(a["support"] + b["support"], shape)
-    return np.stack([tc[ok], width[ok], col[ok], sup[ok], tot[ok], tmid[ok]], axis=1)
-
-
-def robust_pole(theta, rho, t, polarity, cfg: PoleConfig, track: _Track | None, slot: int,
-                weight=None):
-    """The robust method's pole for one slot, and the updated track.
-
-    1. Lines are extracted per polarity (:func:`extract_lines`).
-    2. Every ON line is paired with every OFF line; a pair counts if the lines are within
-       ``max_dtheta_deg``, their mean angle within ``max_tilt_deg`` of vertical, and the
-       width (at ``cfg.row``, perpendicular to the lines, both edges taken at the same
-       instant when ``drift_correction``) between ``min_width_px`` and ``max_width_px``.
-    3. With a live track (a detection within ``track_timeout_slots``), only pairs whose
-       column lies within ``gate_column_px·√gap`` of the track's prediction (plus
-       ``max_speed_px_s`` of motion while the track has a single detection and no velocity
-       yet) and whose width is within ``gate_width_frac`` (+1 px) of the track's count. A
-       confirmed track with no such pair gives no pole; a tentative one is dropped.
-    4. The pair with the most support (the weaker line's spike count) wins; ties go to the
-       larger total support, then the nearer to the prediction, then the narrower.
-    5. The track is updated (alpha-beta filter on the column, α = 0.7, β = 0.3; the width
-       smoothed by halves). With ``column_at_slot_end`` the reported column is moved from
-       the pair's mean spike time to the slot's end with the track's velocity.
-
-    Parameters
-    ----------
-    theta, rho, t, polarity : (N,) ndarray
-        The slot's spikes; ``t`` in µs relative to the slot's start.
-    weight : (N,) ndarray, optional
-        Per-spike weights (see :func:`extract_lines`).
-
-    Returns
-    -------
-    pole : tuple (theta, width, offset) or None
-    track : _Track or None
-    """
-    if track is not None and slot - track.slot > cfg.track_timeout_slots:
-        track = None
-    kw = dict(cluster_dtheta_deg=cfg.cluster_dtheta_deg, cluster_drho_px=cfg.cluster_drho_px,
-              min_support=cfg.min_support, max_lines=cfg.max_lines)
-    pos = polarity > 0
-    wt = np.ones(theta.size) if weight is None else weight
-    lines_p = extract_lines(theta[pos], rho[pos], t[pos], wt[pos], **kw)
-    lines_m = extract_lines(theta[~pos], rho[~pos], t[~pos], wt[~pos], **kw)
-    cand = _robust_candidates(lines_p, lines_m, cfg)
-    if cand.shape[0] == 0:
-        return None, track
-    k = None
-    if track is not None:
-        gap = slot - track.slot
-        pred = track.column + track.velocity * gap
-        dist = np.abs(cand[:, 2] - pred)
-        gate = cfg.gate_column_px * math.sqrt(gap)
-        if track.hits == 1:  # velocity unknown yet: allow the fastest plausible motion
-            gate += cfg.max_speed_px_s * cfg.slot_ms / 1000 * gap
-        gated = ((dist <= gate)
-                 & (np.abs(cand[:, 1] - track.width) <= cfg.gate_width_frac * track.width + 1))
-        if gated.any():
-            idx = np.flatnonzero(gated)
-            k = idx[np.lexsort((cand[idx, 1], dist[idx], -cand[idx, 4], -cand[idx, 3]))[0]]
-        elif track.hits > 1:
-            return None, track
-        else:
-            track = None  # a tentative track that found no follower is replaced
-    if k is None:
-        k = np.lexsort((cand[:, 1], -cand[:, 4], -cand[:, 3]))[0]
-    tc, width, col, t_mid = (float(cand[k, i]) for i in (0, 1, 2, 5))
-    if track is None:
-        track = _Track(slot=slot, column=col, velocity=0.0, width=width)
-    elif track.hits == 1:
-        gap = slot - track.slot
-        track = _Track(slot=slot, column=col, velocity=(col - track.column) / gap,
-                       width=(width + track.width) / 2, hits=2)
-    else:
-        gap = slot - track.slot
-        pred = track.column + track.velocity * gap
-        resid = col - pred
-        # alpha-beta filter on the column (alpha 0.7, beta 0.3), exponential on the width
-        track = _Track(slot=slot, column=pred + 0.7 * resid,
-                       velocity=track.velocity + 0.3 * resid / gap,
-                       width=track.width + 0.5 * (width - track.width), hits=track.hits + 1)
-    if cfg.column_at_slot_end:
-        # the measurement refers to t_mid; move it to the slot's end (velocity per slot)
-        col = col + track.velocity * (cfg.slot_us - t_mid) / cfg.slot_us
-    return (tc, width, col), track
-
-
-# --------------------------------------------------------------------------------------
 # The streaming stage
 # --------------------------------------------------------------------------------------
 
@@ -622,8 +356,10 @@ class PoleState:
     """Timestamp of the last spike received, µs."""
     complete_until: int | None = None
     """The stream is complete before this time, µs (from ``process(..., until=...)``)."""
-    track: _Track | None = None
+    track: Track | None = None
     """Robust method: the pole's track across slots."""
+    events: list = field(default_factory=list)
+    """Copies of the events not yet used by a closed slot (robust method's refinement)."""
 
 
 class PoleDetector:
@@ -658,7 +394,8 @@ class PoleDetector:
         """Return to the state of a freshly built detector."""
         self.state = PoleState()
 
-    def process(self, spikes: np.ndarray, until: int | None = None) -> np.ndarray:
+    def process(self, spikes: np.ndarray, until: int | None = None,
+                events: np.ndarray | None = None) -> np.ndarray:
         """Consume spikes; return the poles of the slots this closes.
 
         Parameters
@@ -668,6 +405,10 @@ class PoleDetector:
         until : int, optional
             The stream is complete before this time (µs): slots ending at or before it are
             closed now.
+        events : (M,) structured ndarray of :data:`~eventkit.events.EVENT_DTYPE`, optional
+            The events the spikes came from, in time order (each event given once, with or
+            before the spikes of its slot): the robust method refits its edges to them
+            (``refine_events``). Without events the network's edges stand.
 
         Returns
         -------
@@ -675,6 +416,8 @@ class PoleDetector:
         """
         check_spikes(spikes, "pole")
         st = self.state
+        if events is not None and events.size and self.config.method == "robust":
+            st.events.append(events[["t", "x", "y", "p"]].copy())
         t = spikes["t"]
         check_monotonic(t, previous=st.last_t, where="pole: spikes")
         check_not_before(t, st.complete_until, "pole: spike")
@@ -691,7 +434,24 @@ class PoleDetector:
             if st.slot is not None and st.pending and (
                     (st.slot + 1) * self.config.slot_us <= int(until)):
                 out.append(self._close())
+        self._drop_old_events()
         return _stack(out)
+
+    def _drop_old_events(self) -> None:
+        """Keep only events that a slot still to be closed can use (bounded memory)."""
+        st = self.state
+        if not st.events:
+            return
+        slot_us = self.config.slot_us
+        if st.pending:
+            keep = st.slot * slot_us
+        else:
+            known = [v for v in (st.last_t, st.complete_until) if v is not None]
+            keep = max(known) // slot_us * slot_us if known else None
+        if keep is None:
+            return
+        ev = np.concatenate(st.events)
+        st.events = [ev[ev["t"] >= keep]]
 
     def finish(self) -> np.ndarray:
         """Close the open slot; return its pole (if any) as a (0,) or (1,) POLE_DTYPE array."""
@@ -713,12 +473,29 @@ class PoleDetector:
             pole, st.track = robust_pole(sp["theta"].astype(np.int64),
                                          sp["rho"].astype(np.int64),
                                          sp["t"] - st.slot * cfg.slot_us, sp["polarity"],
-                                         cfg, st.track, st.slot, weight)
+                                         cfg, st.track, st.slot, weight, self._slot_events())
         rec = np.empty(0 if pole is None else 1, POLE_DTYPE)
         if pole is not None:
             rec["t"] = (st.slot + 1) * cfg.slot_us
-            rec["theta"], rec["width"], rec["offset"] = pole
+            rec["theta"], rec["width"], rec["offset"] = pole[:3]
+            rec["edges"] = pole[3] if len(pole) > 3 else 2
         return rec
+
+
+    def _slot_events(self):
+        """The open slot's events as (x, y, t from the slot's start, on), or None."""
+        st = self.state
+        if not st.events:
+            return None
+        ev = np.concatenate(st.events)
+        start = st.slot * self.config.slot_us
+        end = start + self.config.slot_us
+        st.events = [ev[ev["t"] >= end]]
+        ev = ev[(ev["t"] >= start) & (ev["t"] < end)]
+        if not ev.size:
+            return None
+        return (ev["x"].astype(np.float64), ev["y"].astype(np.float64),
+                (ev["t"] - start).astype(np.float64), ev["p"] != 0)
 
 
 def _stack(parts: list) -> np.ndarray:
@@ -727,7 +504,9 @@ def _stack(parts: list) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def detect_poles(spikes: np.ndarray, config: PoleConfig | None = None) -> np.ndarray:
-    """Run a fresh :class:`PoleDetector` over a whole spike array (process + finish)."""
+def detect_poles(spikes: np.ndarray, config: PoleConfig | None = None,
+                 events: np.ndarray | None = None) -> np.ndarray:
+    """Run a fresh :class:`PoleDetector` over a whole spike array (process + finish);
+    ``events``: the events they came from (see :meth:`PoleDetector.process`)."""
     det = PoleDetector(config)
-    return np.concatenate([det.process(spikes), det.finish()])
+    return np.concatenate([det.process(spikes, events=events), det.finish()])

@@ -21,6 +21,8 @@ from eventkit.events import make_events
 from eventkit.info import info
 from eventkit.recording import RecordingWriter
 from eventkit.synthetic import pole_pair
+from pipelines.metrics import recording_metrics
+from pipelines.pole_metrics import is_good
 from pipelines.replay import replay_file
 
 SLOT_US = 50_000
@@ -57,16 +59,17 @@ def synthetic_approach(duration_s: float = 10.0, *, rate_eps: float = 60_000,
 
 
 def score(replay_path: Path, duration_s: float) -> dict:
-    """Detection rate and median errors of the replayed poles against the ground truth."""
+    """Good and any-detection rates and median errors of the replayed poles vs the truth."""
     t0, column, width = approach_truth(duration_s)
     with _open(replay_path) as h5:
         t, w, off = (h5[f"pole/{k}"][()] for k in ("t", "width", "offset"))
     slot = t // SLOT_US - 1
     # the robust detector reports the column at the slot's end: compare with the next start
     col_end = np.interp(t, np.r_[t0, t0[-1] + SLOT_US], np.r_[column, column[-1]])
+    good = is_good(w, off, width[slot], col_end)
     return {
-        "slots": int(t0.size), "detected": int(t.size),
-        "detection_rate": round(t.size / t0.size, 3),
+        "slots": int(t0.size), "good_rate": round(int(good.sum()) / t0.size, 3),
+        "any_detection_rate": round(t.size / t0.size, 3),
         "median_width_error_px": round(float(np.median(np.abs(w - width[slot]))), 2),
         "median_column_error_px": round(float(np.median(np.abs(off - col_end))), 2),
     }
@@ -109,11 +112,26 @@ def record_demo(out: Path, scene: str) -> None:
     result = record(RecordConfig(scene=scene, duration_s=120.0), path, force=True)
     replayed = replay_file(path, stage="control", out=out, force=True)
     print(f"replayed {path.name}: {replayed.rows} -> {replayed.output}")
+    print(accuracy_line(recording_metrics(path, replayed.output)))
     t = result.timers
     print(f"real-time factor {result.t_s / result.wall_s:.2f} (physics {t['physics']:.1f} s, "
           f"render {t['render']:.1f} s, emulate {t['emulate']:.1f} s, "
           f"perception {t['perception']:.1f} s)")
     print(result.summary())
+
+
+def accuracy_line(m: dict) -> str:
+    """The demo's verdict on perception and steering, the honest score first."""
+    def pct(key: str) -> str:
+        v = m.get(key, float("nan"))
+        return "n/a" if v != v else f"{100 * v:.0f} %"
+
+    return (f"pole good {pct('pole_good_rate')} of {m['pole_both_edges_slots']} slots with both "
+            f"edges in view (far {pct('pole_good_far_rate')}, mid {pct('pole_good_mid_rate')}, "
+            f"near {pct('pole_good_near_rate')}; any detection "
+            f"{pct('pole_any_detection_rate')}); robust depth error "
+            f"{pct('depth_robust_approach_rel_err_median')} over 2.5-0.5 m; "
+            f"{m['control_switches']} command switches")
 
 
 def main(argv=None) -> int:

@@ -33,12 +33,20 @@ from eventkit.h5out import written_atomically
 from eventkit.recording import Recording
 from pipelines.headmotion import GROUP as HEADMOTION_GROUP
 from pipelines.headmotion import gait_frequency_hz, headmotion_group
-
-MIN_WIDTH_IN_VIEW_PX = 1.0
-"""A pole is in view only if its projected width at row 64 is at least this, px."""
+from pipelines.pole_metrics import (  # noqa: F401  (re-exported: the metrics' one namespace)
+    MIN_WIDTH_IN_VIEW_PX,
+    in_view,
+    pole_detection,
+    pole_errors,
+    pole_good,
+    truth_at,
+)
 
 APPROACH_M = (0.5, 2.5)
 """The approach: true depth within this range, m (the depth accuracy tests' range)."""
+
+DEPTH_BINS_M = ((0.5, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 2.5))
+"""True-depth bins of the approach whose errors the row also reports, m."""
 
 DEFAULT_SLOT_MS = 50.0
 """Pole slot used when neither the replay nor the recording stores ``pole.slot_ms``."""
@@ -50,130 +58,6 @@ NAN = math.nan
 
 
 # --- plain-array metrics ------------------------------------------------------------------
-
-def truth_at(t_truth, values, t) -> np.ndarray:
-    """Ground truth ``values`` (sampled at ``t_truth`` µs) linearly interpolated at ``t``.
-
-    Outside ``[t_truth[0], t_truth[-1]]`` the result is NaN (no extrapolation), and so is any
-    point next to a NaN sample.
-
-    Examples
-    --------
-    >>> truth_at([0, 10, 20], [1.0, 2.0, 4.0], [5, 15, 20, 25]).tolist()
-    [1.5, 3.0, 4.0, nan]
-    """
-    tt = np.asarray(t_truth, np.float64)
-    v = np.asarray(values, np.float64)
-    q = np.asarray(t, np.float64)
-    if tt.size == 0:
-        return np.full(q.shape, NAN)
-    out = np.interp(q, tt, v)
-    out[(q < tt[0]) | (q > tt[-1])] = NAN
-    return out
-
-
-def in_view(width_px, offset_px, sensor_width: int,
-            min_width_px: float = MIN_WIDTH_IN_VIEW_PX) -> np.ndarray:
-    """Whether the pole is in view: centre column ``0 <= offset < sensor_width`` and projected
-    width ``>= min_width_px`` (NaN is never in view).
-
-    Examples
-    --------
-    >>> in_view([4.0, 4.0, 0.5, 4.0, np.nan], [64.0, 128.0, 64.0, -0.1, 64.0], 128).tolist()
-    [True, False, False, False, False]
-    """
-    w = np.asarray(width_px, np.float64)
-    c = np.asarray(offset_px, np.float64)
-    with np.errstate(invalid="ignore"):
-        return (w >= min_width_px) & (c >= 0) & (c < sensor_width)
-
-
-def pole_detection(pole_t, slot_us: int, t_truth, width_truth, offset_truth, *,
-                   sensor_width: int, t_end_us: int | None = None,
-                   min_width_px: float = MIN_WIDTH_IN_VIEW_PX) -> dict[str, Any]:
-    """Detection rate over the slots whose end sees the pole in view.
-
-    Slot ``k`` is ``[k·slot, (k+1)·slot)``; a pole belongs to the slot whose end its ``t``
-    is (any ``t`` in ``(k·slot, (k+1)·slot]``). The slots counted are those ending within the
-    ground truth, ``(k+1)·slot <= t_end_us`` (default: the last ground-truth time).
-
-    Returns
-    -------
-    dict
-        ``slots``, ``slots_in_view``, ``detected_in_view``, ``detection_rate`` (the ratio;
-        NaN without slots in view), ``detections``, ``detections_out_of_view`` (poles in
-        slots whose end does not see the pole: false positives).
-
-    Examples
-    --------
-    >>> r = pole_detection([50, 150], 50, [0, 200], [5.0, 5.0], [60.0, 70.0],
-    ...                    sensor_width=128)
-    >>> r["slots_in_view"], r["detected_in_view"], r["detection_rate"]
-    (4, 2, 0.5)
-    """
-    slot_us = int(slot_us)
-    if slot_us <= 0:
-        raise EventkitError(f"metrics: slot must be positive, got {slot_us} us")
-    tt = np.asarray(t_truth, np.int64)
-    if t_end_us is None:
-        t_end_us = int(tt[-1]) if tt.size else 0
-    n_slots = int(t_end_us // slot_us)
-    ends = (np.arange(n_slots, dtype=np.int64) + 1) * slot_us
-    view = in_view(truth_at(tt, width_truth, ends), truth_at(tt, offset_truth, ends),
-                   sensor_width, min_width_px)
-    pt = np.asarray(pole_t, np.int64)
-    k = -(-pt // slot_us) - 1  # ceil(t / slot) - 1
-    k = np.unique(k[(k >= 0) & (k < n_slots)])
-    detected = np.zeros(n_slots, bool)
-    detected[k] = True
-    n_view = int(view.sum())
-    hit = int((detected & view).sum())
-    return {"slots": n_slots, "slots_in_view": n_view, "detected_in_view": hit,
-            "detection_rate": hit / n_view if n_view else NAN, "detections": int(pt.size),
-            "detections_out_of_view": int((detected & ~view).sum())}
-
-
-def _stats(err: np.ndarray, prefix: str, unit: str) -> dict[str, float]:
-    a = np.abs(err)
-    if err.size == 0:
-        return {f"{prefix}_abs_err_median_{unit}": NAN, f"{prefix}_abs_err_p90_{unit}": NAN,
-                f"{prefix}_bias_{unit}": NAN}
-    return {f"{prefix}_abs_err_median_{unit}": float(np.median(a)),
-            f"{prefix}_abs_err_p90_{unit}": float(np.percentile(a, 90)),
-            f"{prefix}_bias_{unit}": float(np.median(err))}
-
-
-def pole_errors(pole_t, width, offset, t_truth, width_truth, offset_truth, *,
-                sensor_width: int, min_width_px: float = MIN_WIDTH_IN_VIEW_PX
-                ) -> dict[str, Any]:
-    """Width and column errors of detected poles against the ground truth at each pole's t.
-
-    Only poles whose interpolated truth is in view (:func:`in_view`) and whose own value is
-    finite count. Errors are ``detected − truth``, px.
-
-    Returns
-    -------
-    dict
-        ``pole_errors_n`` and, for ``width`` and ``col``: ``pole_<x>_abs_err_median_px``,
-        ``pole_<x>_abs_err_p90_px`` (90th percentile, linear interpolation) and
-        ``pole_<x>_bias_px`` (median signed error).
-
-    Examples
-    --------
-    >>> r = pole_errors([10, 20, 30], [6.0, 4.0, 9.0], [64.0, 60.0, 70.0],
-    ...                 [0, 40], [5.0, 5.0], [64.0, 64.0], sensor_width=128)
-    >>> r["pole_errors_n"], r["pole_width_abs_err_median_px"], r["pole_col_bias_px"]
-    (3, 1.0, 0.0)
-    """
-    pt = np.asarray(pole_t, np.int64)
-    w = np.asarray(width, np.float64)
-    c = np.asarray(offset, np.float64)
-    wt = truth_at(t_truth, width_truth, pt)
-    ct = truth_at(t_truth, offset_truth, pt)
-    ok = in_view(wt, ct, sensor_width, min_width_px) & np.isfinite(w) & np.isfinite(c)
-    return {"pole_errors_n": int(ok.sum()), **_stats(w[ok] - wt[ok], "pole_width", "px"),
-            **_stats(c[ok] - ct[ok], "pole_col", "px")}
-
 
 def depth_errors(t, estimate, t_truth, depth_truth, *,
                  depth_range_m: tuple[float, float] | None = None) -> dict[str, float]:
@@ -238,6 +122,18 @@ def command_agreement(t_a, command_a, t_b, command_b) -> dict[str, Any]:
     return {"matched": matched,
             "agreement": float(np.mean(ca[ia] == cb[ib])) if matched else NAN,
             "identical": identical}
+
+
+def command_switches(command) -> int:
+    """How often the command changes, counting from the robot's initial 0 (straight).
+
+    Examples
+    --------
+    >>> command_switches([0, 0, 1, 1, -1, -1, 0]), command_switches([])
+    (3, 0)
+    """
+    c = np.r_[0, np.asarray(command, np.int64)]
+    return int(np.count_nonzero(c[1:] != c[:-1]))
 
 
 def headmotion_metrics(frequency_hz: float, amplitude_m: float, t_us, reconstructed,
@@ -411,23 +307,29 @@ def recording_metrics(recording_path: str | os.PathLike,
         poles = {"t": np.empty(0, np.int64), "width": np.empty(0), "offset": np.empty(0)}
     det = pole_detection(poles["t"], slot_us, t_gt, gt["pole_width_px"], gt["pole_offset_px"],
                          sensor_width=width)
+    good = pole_good(poles["t"], poles["width"], poles["offset"], slot_us, t_gt,
+                     gt["pole_width_px"], gt["pole_offset_px"], sensor_width=width)
     row["pole_slot_ms"] = float(slot_ms)
+    row.update({f"pole_{k}": v for k, v in good.items()})
     row.update({f"pole_{k}": v for k, v in det.items()})
     if "pole" not in groups or groups["pole"] is None:
-        row["pole_detection_rate"] = NAN
+        row["pole_any_detection_rate"] = row["pole_good_rate"] = NAN
     row.update(pole_errors(poles["t"], poles["width"], poles["offset"], t_gt,
                            gt["pole_width_px"], gt["pole_offset_px"], sensor_width=width))
 
     # depth
     depth = groups.get("depth")
+    scopes = [("", None), ("_approach", APPROACH_M)] + [
+        (f"_{lo:g}_{hi:g}m", (lo, hi)) for lo, hi in DEPTH_BINS_M]
     for name, column in (("paper", "distance"), ("robust", "distance_robust")):
-        for scope, rng in (("", None), ("_approach", APPROACH_M)):
+        for scope, rng in scopes:
             if depth is not None:
                 r = depth_errors(depth["t"], depth[column], t_gt, gt["pole_depth"],
                                  depth_range_m=rng)
             else:
                 r = depth_errors([], [], t_gt, gt["pole_depth"], depth_range_m=rng)
-            row.update({f"depth_{name}{scope}_{k}": v for k, v in r.items()})
+            keys = r if not scope[1:2].isdigit() else ("n", "rel_err_median")
+            row.update({f"depth_{name}{scope}_{k}": r[k] for k in keys})
 
     # head motion
     f_gait = gait_frequency_hz(rec_config)
@@ -475,7 +377,17 @@ def recording_metrics(recording_path: str | os.PathLike,
     else:
         agree = {"matched": 0, "agreement": NAN, "identical": False}
     row.update({f"control_{k}": v for k, v in agree.items()})
-    return row
+    row["control_switches"] = command_switches(mine["command"]) if mine is not None else 0
+    return _lead(row, LEADING)
+
+
+LEADING = ("file", "pole_good_rate", "pole_good_near_rate", "reached", "control_switches")
+"""Columns that open the row: what a reader looks at first."""
+
+
+def _lead(row: dict[str, Any], first: Iterable[str]) -> dict[str, Any]:
+    head = {k: row[k] for k in first if k in row}
+    return head | {k: v for k, v in row.items() if k not in head}
 
 
 # --- tables -------------------------------------------------------------------------------

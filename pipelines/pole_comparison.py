@@ -48,6 +48,7 @@ PEN_RECORDING = SHARED_DATA / "dvs128_pen_sweeps.aedat"
 DETECTORS: dict[str, tuple[str, PoleConfig]] = {
     "paper": ("snn", PoleConfig(method="paper")),
     "robust": ("snn", PoleConfig()),
+    "robust, network edges only": ("snn", PoleConfig(refine_events=False)),
     "robust, no drift correction": ("snn", PoleConfig(drift_correction=False)),
     "robust, column at slot middle": ("snn", PoleConfig(column_at_slot_end=False)),
     "opencv + paper": ("opencv", PoleConfig(method="paper")),
@@ -110,6 +111,14 @@ class SweepConfig:
     """Probability that a pixel gives no events at a crossing."""
     jitter_us: float = 500.0
     """Mean of the exponential delay of every event, µs."""
+    profile: str = "sine"
+    """``sine`` (the head swing above) or ``accelerating``: from rest to ``peak_speed_px_s``
+    within ``ramp_s``, back to rest within ``ramp_s``, and the same the other way, over and
+    over (a hand-held object swept to and fro on a DVS128)."""
+    peak_speed_px_s: float = 300.0
+    """``accelerating``: the peak speed, px/s."""
+    ramp_s: float = 0.3
+    """``accelerating``: time from rest to the peak speed, s (acceleration 1000 px/s²)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -153,6 +162,9 @@ class ComparisonConfig:
     """The synthetic scenes, by name."""
     sweep: SweepConfig = field(default_factory=SweepConfig)
     """The pole's sweep in the synthetic cases."""
+    accelerating: SweepConfig = field(default_factory=lambda: SweepConfig(
+        profile="accelerating", duration_s=2.4))
+    """The accelerating sweep of the fast-motion cases (:func:`accelerating_comparison`)."""
     detectors: tuple[str, ...] = tuple(DETECTORS)
     """Names in :data:`DETECTORS` to run."""
     min_speed_px_s: float = 10.0
@@ -162,6 +174,9 @@ class ComparisonConfig:
     """A pole is *good* if its column is within this of the reference ..."""
     good_width_px: float = 1.0
     """... and its width within this."""
+    within_px: float = 3.0
+    """``within``: the share of slots whose pole's column is within this of the reference,
+    px (the real pen sweep's target: 0.90 of the moving slots within 3 px)."""
     recording: str = str(PEN_RECORDING)
     """The real recording."""
     vertical_s: tuple[float, float] = (13.85, 15.7)
@@ -200,7 +215,15 @@ def sweep_column(t_us, sweep: SweepConfig):
     >>> float(sweep_column(0, SweepConfig()))
     64.0
     """
-    phase = 2 * np.pi * sweep.frequency_hz * np.asarray(t_us, np.float64) * 1e-6
+    t_s = np.asarray(t_us, np.float64) * 1e-6
+    if sweep.profile == "accelerating":
+        # a triangle wave of velocity: u in [0, 4) ramps; its integral P runs 0 -> 1 -> 0
+        span = sweep.peak_speed_px_s * sweep.ramp_s
+        u = np.mod(t_s / sweep.ramp_s, 4.0)
+        half = np.where(u < 2, u, u - 2)
+        p = np.where(half < 1, half ** 2 / 2, 1 - (2 - half) ** 2 / 2)
+        return sweep.centre_px - span / 2 + span * np.where(u < 2, p, 1 - p)
+    phase = 2 * np.pi * sweep.frequency_hz * t_s
     return sweep.centre_px + sweep.amplitude_px * np.sin(phase)
 
 
@@ -362,11 +385,10 @@ def synthetic_truth(width_px: float, sweep: SweepConfig) -> pd.DataFrame:
         slot's middle).
     """
     k = np.arange(int(sweep.duration_s * 1e6 // SLOT_US))
-    w = 2 * np.pi * sweep.frequency_hz
-    mid = (k + 0.5) * SLOT_US * 1e-6
+    mid = (k + 0.5) * SLOT_US
+    speed = np.abs(sweep_column(mid + 500, sweep) - sweep_column(mid - 500, sweep)) / 1e-3
     return pd.DataFrame({"slot": k, "column": sweep_column((k + 1) * SLOT_US, sweep),
-                         "width": float(width_px),
-                         "speed": np.abs(sweep.amplitude_px * w * np.cos(w * mid))})
+                         "width": float(width_px), "speed": speed})
 
 
 # --------------------------------------------------------------------------------------
@@ -386,7 +408,8 @@ def run_detectors(events: np.ndarray, names) -> dict[str, np.ndarray]:
     makers = {"snn": lambda: HoughSNN().process(events),
               "opencv": lambda: FrameHough().finish_with(events)}
     lines = {src: makers[src]() for src in {DETECTORS[n][0] for n in names}}
-    return {n: detect_poles(lines[DETECTORS[n][0]], DETECTORS[n][1]) for n in names}
+    return {n: detect_poles(lines[DETECTORS[n][0]], DETECTORS[n][1], events=events)
+            for n in names}
 
 
 def match_slots(poles: np.ndarray, slots, column, width) -> pd.DataFrame:
@@ -434,8 +457,9 @@ def metrics(matched: pd.DataFrame, cfg: ComparisonConfig) -> pd.Series:
     def q(x, p):
         return float(np.quantile(x, p)) if len(x) else np.nan
 
+    within = (d["column_error"] <= cfg.within_px).sum() / max(len(matched), 1)
     return pd.Series({"slots": len(matched), "det": matched["detected"].mean(),
-                      "good": good.sum() / max(len(matched), 1),
+                      "good": good.sum() / max(len(matched), 1), "within": within,
                       "col_med": q(d["column_error"], 0.5), "col_p90": q(d["column_error"], 0.9),
                       "w_med": q(d["width_error"].abs(), 0.5),
                       "w_p90": q(d["width_error"].abs(), 0.9),
@@ -453,8 +477,8 @@ def summarise(per_slot: pd.DataFrame, by: list[str], cfg: ComparisonConfig) -> p
 # --------------------------------------------------------------------------------------
 
 
-def synthetic_case(scene: str, seed: int, width_px: float,
-                   cfg: ComparisonConfig) -> pd.DataFrame:
+def synthetic_case(scene: str, seed: int, width_px: float, cfg: ComparisonConfig,
+                   sweep: SweepConfig | None = None) -> pd.DataFrame:
     """Per-slot results of every configured detector on one synthetic case.
 
     Only slots where the pole moves faster than ``cfg.min_speed_px_s`` are evaluated.
@@ -464,8 +488,9 @@ def synthetic_case(scene: str, seed: int, width_px: float,
     DataFrame
         :func:`match_slots`'s columns plus ``scene``, ``seed``, ``width_px``, ``detector``.
     """
-    events = synthetic_events(cfg.scenes[scene], width_px, cfg.sweep, seed)
-    truth = synthetic_truth(width_px, cfg.sweep)
+    sweep = cfg.sweep if sweep is None else sweep
+    events = synthetic_events(cfg.scenes[scene], width_px, sweep, seed)
+    truth = synthetic_truth(width_px, sweep)
     truth = truth[truth["speed"] > cfg.min_speed_px_s]
     parts = []
     for name, poles in run_detectors(events, cfg.detectors).items():
@@ -484,6 +509,13 @@ def synthetic_comparison(cfg: ComparisonConfig) -> pd.DataFrame:
     """
     return pd.concat([synthetic_case(scene, seed, w, cfg) for scene in cfg.scenes
                       for seed in range(cfg.seeds) for w in cfg.widths_px], ignore_index=True)
+
+
+def accelerating_comparison(cfg: ComparisonConfig) -> pd.DataFrame:
+    """:func:`synthetic_comparison` with the accelerating sweep (``cfg.accelerating``)."""
+    return pd.concat([synthetic_case(scene, seed, w, cfg, cfg.accelerating)
+                      for scene in cfg.scenes for seed in range(cfg.seeds)
+                      for w in cfg.widths_px], ignore_index=True)
 
 
 # --------------------------------------------------------------------------------------
@@ -700,11 +732,13 @@ def main(argv=None) -> int:
     per_slot = synthetic_comparison(cfg)
     tables["synthetic"] = summarise(per_slot, ["scene", "detector"], cfg)
     tables["synthetic_by_width"] = summarise(per_slot, ["detector", "width_px"], cfg)
+    fast = accelerating_comparison(cfg)
+    tables["accelerating"] = summarise(fast, ["scene", "width_px", "detector"], cfg)
     if Path(cfg.recording).is_file():
         tables["real"], tables["real_reference"] = real_comparison(cfg)
     else:
         print(f"(skipping the real recording: {cfg.recording} not found)")
-    for name in ("synthetic", "synthetic_by_width", "real"):
+    for name in ("synthetic", "synthetic_by_width", "accelerating", "real"):
         if name in tables:
             print(f"\n## {name}\n\n{markdown(tables[name])}")
     if "real_reference" in tables:

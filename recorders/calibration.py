@@ -51,7 +51,7 @@ def lateral_offsets(t_us: np.ndarray, camera_xy: np.ndarray) -> np.ndarray:
 
 def _key(config: SimConfig, duration_s: float, settle_s: float) -> str:
     text = json.dumps({"sim": dataclasses.asdict(config), "duration_s": duration_s,
-                       "settle_s": settle_s, "version": 1}, sort_keys=True, default=str)
+                       "settle_s": settle_s, "version": 4}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -59,7 +59,8 @@ def run_calibration(config: SimConfig, *, duration_s: float = 40.0,
                     settle_s: float = 10.0) -> dict[str, Any]:
     """Crawl straight on a bare floor and fit the head-motion model (no cache)."""
     sim = SnakeSim(None, config)
-    head = HeadAngle()
+    period_s = 1.0 / config.cpg.frequency_hz
+    head = HeadAngle(period_s=period_s)
     dt = config.control_dt
     n_settle = int(round(settle_s / dt))
     ts, xy, angle = [], [], []
@@ -73,15 +74,46 @@ def run_calibration(config: SimConfig, *, duration_s: float = 40.0,
     t = np.asarray(ts, np.int64)
     lateral = lateral_offsets(t, np.asarray(xy))
     motion = analyse_head_motion(t, lateral)
-    model = fit_camera_offset_model(np.asarray(angle), lateral)
+    angle = np.asarray(angle)
+    plain = fit_camera_offset_model(angle, lateral)
+    # the phase term: the head angle a quarter gait period earlier
+    shift = int(round(period_s / 4 / dt))
+    model = fit_camera_offset_model(angle[shift:], lateral[shift:], angle[:-shift])
     xy = np.asarray(xy)
     speed = float(np.linalg.norm(xy[-1] - xy[0]) / ((t[-1] - t[0]) * 1e-6))
+    turn_rate = _turn_rate_deg_s(sim, period_s)
     return {"frequency_hz": float(motion.frequency_hz), "amplitude_m": float(motion.amplitude_m),
-            "model_a": float(model.a), "model_b": float(model.b),
-            "model_rms_m": float(model.rms_residual_m), "speed_m_s": speed,
+            "period_s": period_s, "turn_rate_deg_s": turn_rate,
+            "model_a": float(model.a), "model_b": float(model.b), "model_c": float(model.c),
+            "model_lag_s": shift * dt, "model_rms_m": float(model.rms_residual_m),
+            "eq5_a": float(plain.a), "eq5_b": float(plain.b),
+            "eq5_rms_m": float(plain.rms_residual_m), "speed_m_s": speed,
             "duration_s": duration_s, "settle_s": settle_s,
             "t": t[::10].tolist(), "lateral": lateral[::10].tolist(),
             "reconstructed": np.asarray(motion.reconstructed)[::10].tolist()}
+
+
+TURN_S = (4.0, 12.0)
+"""The turning crawl: measured from 4 s after the turn command (the body has bent) to 12 s."""
+
+
+def _turn_rate_deg_s(sim: SnakeSim, period_s: float) -> float:
+    """How fast a right-turn command rotates the robot, deg/s, continuing ``sim``'s crawl.
+
+    The rate is the slope of the head's yaw averaged over each gait period (which cancels
+    the swing), fitted over :data:`TURN_S` of a turn.
+    """
+    dt = sim.config.control_dt
+    n = int(round(period_s / dt))
+    yaw = []
+    for _ in range(int(round(TURN_S[1] / dt))):
+        yaw.append(sim.step(1).head_yaw)
+    y = np.unwrap(np.asarray(yaw))
+    mean = np.convolve(y, np.ones(n) / n, mode="valid")  # centred at index + (n - 1) / 2
+    tc = (np.arange(mean.size) + (n - 1) / 2) * dt
+    sel = tc >= TURN_S[0]
+    slope = np.polyfit(tc[sel], mean[sel], 1)[0]
+    return float(abs(np.degrees(slope)))
 
 
 def calibrate(config: SimConfig, *, duration_s: float = 40.0, settle_s: float = 10.0,

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from eventkit._version import __version__
-from eventkit.config import apply_overrides, to_jsonable
+from eventkit.config import apply_overrides, parse_set, to_jsonable
 from eventkit.errors import ConfigError
 from eventkit.perception import GROUP_DTYPES, Perception, default_configs
 from eventkit.recording import RecordingWriter
@@ -144,7 +144,7 @@ class ClosedLoop:
         self.renderer = make_renderer(self.sim.model, rc.renderer)
         self.dvs = DVSEmulator(configs["dvs"], rng=np.random.default_rng(rc.seed + 1))
         self.perception = Perception(configs)
-        self.head = HeadAngle()
+        self.head = HeadAngle(period_s=1.0 / configs["sim"].cpg.frequency_hz)
         self.timers = Timers()
         self.command = 0
         self.n_events = 0
@@ -289,6 +289,36 @@ class ClosedLoop:
                                                   head_angle_rad=head["a"]))
 
 
+CALIBRATED = {"control.model_a": "model_a", "control.model_b": "model_b",
+              "control.model_c": "model_c", "control.model_lag_s": "model_lag_s",
+              "control.period_s": "period_s", "control.turn_rate_deg_s": "turn_rate_deg_s",
+              "depth.speed_m_s": "speed_m_s"}
+"""Settings the gait calibration provides: ``section.field`` -> the calibration's key."""
+
+
+def apply_calibration(configs: dict[str, Any], calibration: dict, sets=()) -> dict[str, Any]:
+    """The configs with the calibration's values, except where ``--set`` named the field.
+
+    Examples
+    --------
+    >>> from eventkit.perception import default_configs
+    >>> cal = {"model_a": 0.1, "model_b": 0.0, "model_c": -0.3, "model_lag_s": 0.78,
+    ...        "speed_m_s": 0.0395}
+    >>> out = apply_calibration(default_configs(), cal, ["control.model_a=-0.124"])
+    >>> out["control"].model_a, out["control"].model_c, out["depth"].speed_m_s
+    (-0.124, -0.3, 0.0395)
+    """
+    explicit = {".".join(parse_set(item)[:2]) for item in sets}
+    out = dict(configs)
+    for key, name in CALIBRATED.items():
+        section, field_name = key.split(".")
+        if key in explicit or name not in calibration or section not in out:
+            continue
+        out[section] = dataclasses.replace(out[section],
+                                           **{field_name: float(calibration[name])})
+    return out
+
+
 def _sigterm(signum, frame):
     raise Interrupted()
 
@@ -304,9 +334,7 @@ def record(config: RecordConfig, out, *, sets=(), force: bool = False,
 
     configs = resolve_configs(config, sets)
     calibration = calibrate(configs["sim"], duration_s=config.calibration_s)
-    configs["control"] = dataclasses.replace(configs["control"],
-                                             model_a=calibration["model_a"],
-                                             model_b=calibration["model_b"])
+    configs = apply_calibration(configs, calibration, sets)
     writer = RecordingWriter(out, width=128, height=128, source="sim", t_offset=0,
                              force=force, config=_config_json(configs))
     loop = ClosedLoop(configs, writer)

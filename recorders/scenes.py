@@ -504,7 +504,7 @@ def _camera_axes(camera_quat) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _row_plane(camera_quat, row: float, camera: Camera):
     right, down, fwd = _camera_axes(camera_quat)
-    base = fwd + ((row - camera.height / 2) / camera.focal_px) * down
+    base = fwd + ((row - camera.cy) / camera.focal_px) * down
     return right, base, fwd
 
 
@@ -556,10 +556,10 @@ def pole_columns(camera_pos, camera_quat, pole: Pole, *, row: float = 64.0,
 
     Examples
     --------
-    >>> # pole of radius 0.05 m 2 m straight ahead: edges at 64 ± f·tan(asin(0.05/2))
+    >>> # pole of radius 0.05 m 2 m straight ahead: edges at 63.5 ± f·tan(asin(0.05/2))
     >>> l, r = pole_columns((0, 0, 0.05), level_camera_quat(0.0), Pole(x=0.0, y=2.0))
     >>> round(l, 3), round(r, 3)
-    (61.488, 66.512)
+    (60.988, 66.012)
     """
     cam = camera if camera is not None else Camera()
     c = np.asarray(camera_pos, np.float64)
@@ -582,7 +582,7 @@ def pole_columns(camera_pos, camera_quat, pole: Pole, *, row: float = 64.0,
         h = bx + a * rx
         if h @ w <= 0:
             return math.nan, math.nan
-    f, cx = cam.focal_px, cam.width / 2
+    f, cx = cam.focal_px, cam.cx
     return float(cx + f * roots[0]), float(cx + f * roots[1])
 
 
@@ -606,7 +606,7 @@ def pole_ground_truth(camera_pos, camera_quat, pole: Pole, *, row: float = 64.0,
     --------
     >>> gt = pole_ground_truth((0, 0, 0.05), level_camera_quat(0.0), Pole(x=0.5, y=2.0))
     >>> round(gt.depth, 6), round(gt.offset_px, 2), round(gt.width_px, 2), gt.visible
-    (2.0, 89.13, 5.18, True)
+    (2.0, 88.63, 5.18, True)
     """
     cam = camera if camera is not None else Camera()
     c = np.asarray(camera_pos, np.float64)

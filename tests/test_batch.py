@@ -34,7 +34,7 @@ def test_executors_give_equal_tables(folder, tmp_path):
               for ex in ("serial", "processes", "dask")}
     assert len(tables["serial"]) == 4 and (tables["serial"]["status"] == "ok").all()
     # the four copies are the same recording: the same metrics four times
-    assert tables["serial"]["pole_detection_rate"].nunique() == 1
+    assert tables["serial"]["pole_any_detection_rate"].nunique() == 1
     for ex in ("processes", "dask"):
         pd.testing.assert_frame_equal(comparable(tables[ex]), comparable(tables["serial"]))
 
@@ -75,5 +75,5 @@ def test_sweep_grid_has_parameter_columns_and_a_best_set(folder, tmp_path):
     by = table.groupby("snn.threshold")["rows_snn"].mean()
     assert by["30"] > by["40"]
     best = best_per_metric(table, ["snn.threshold", "pole.method"])
-    rate = best[best["metric"] == "pole_detection_rate"]
-    assert len(rate) == 1 and rate["best"].iloc[0] == table["pole_detection_rate"].max()
+    rate = best[best["metric"] == "pole_any_detection_rate"]
+    assert len(rate) == 1 and rate["best"].iloc[0] == table["pole_any_detection_rate"].max()

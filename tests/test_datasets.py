@@ -34,7 +34,7 @@ def test_build_skips_complete_files_and_eval_prints_the_metrics(paper_runs, tmp_
     table = tmp_path / "metrics.json"
     assert main(["dataset", "eval", str(tmp_path), "--metrics", str(table)]) == 0
     out = capsys.readouterr().out
-    assert "pole_detection_rate" in out and "paper-case2.h5" in out
+    assert "pole_any_detection_rate" in out and "paper-case2.h5" in out
     rows = json.loads(table.read_text())
     assert [r["file"] for r in rows] == ["paper-case1.h5", "paper-case2.h5"]
     assert all(r["reached"] and r["status"] == "ok" for r in rows)

@@ -27,7 +27,7 @@ def poles(t_us, width) -> np.ndarray:
     out = np.zeros(len(t_us), POLE_DTYPE)
     out["t"] = t_us
     out["width"] = width
-    out["offset"] = 64
+    out["offset"] = 63.5  # on the optical axis: no off-axis correction
     out["theta"] = 90
     return out
 

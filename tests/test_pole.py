@@ -30,8 +30,11 @@ def spikes(rows) -> np.ndarray:
 
 
 def edge(t0, theta, rho, pol, n=6, dt=1000):
-    """``n`` spikes of one edge, θ and ρ jittering by ±1 like the SNN's firing."""
-    jit = [(0, 0), (1, 0), (-1, 1), (0, 1), (1, 1), (-1, 0)]
+    """``n`` spikes of one edge, θ and ρ jittering by ±1 like the SNN's firing.
+
+    The jitter is symmetric in time (no drift of ρ): ρ is ``rho`` + 1/3 on average.
+    """
+    jit = [(0, 0), (1, 1), (-1, 0), (-1, 0), (1, 1), (0, 0)]
     return [(t0 + i * dt, theta + jit[i % 6][0], rho + jit[i % 6][1], pol) for i in range(n)]
 
 
@@ -108,16 +111,16 @@ def test_paper_tie_goes_to_most_recent_pair():
 
 
 def test_extract_lines_groups_a_cluster_with_subpixel_mean():
-    # 6 spikes: θ 90,91,89,90,91,89 and ρ 40,40,41,41,41,40: means 90 and 40.5
+    # 6 spikes: θ 90,91,89,89,91,90 and ρ 40,41,40,40,41,40: means 90 and 40 1/3
     e = np.array(edge(0, 90, 40, 1))
     lines = extract_lines(e[:, 1], e[:, 2], e[:, 0])
     assert lines.size == 1
-    assert lines[0]["theta"] == pytest.approx(90) and lines[0]["rho"] == pytest.approx(40.5)
+    assert lines[0]["theta"] == pytest.approx(90) and lines[0]["rho"] == pytest.approx(121 / 3)
     assert lines[0]["support"] == 6
 
 
 def test_robust_two_parallel_edges_give_width_and_column():
-    # ON edge ρ ≈ 40.5, OFF edge ρ ≈ 50.5, both at θ ≈ 90: w = 10, l = 45.5 (± 1 px)
+    # ON edge ρ ≈ 40.3, OFF edge ρ ≈ 50.3, both at θ ≈ 90: w = 10, l = 45.3 (± 1 px)
     sp = merge(edge(1000, 90, 40, 1), edge(1500, 90, 50, -1))
     out = detect_poles(sp, ROBUST)
     assert out.dtype == POLE_DTYPE and out.size == 1
@@ -140,9 +143,13 @@ def test_robust_ignores_a_thin_stripe_the_paper_pairs():
 
 
 def test_robust_rejects_implausible_poles():
-    # too wide (70 px > 60), too tilted (θ 30: 60° from vertical)
-    wide = merge(edge(1000, 90, 20, 1), edge(1500, 90, 90, -1))
+    # too wide (127 px > the DVS128's 126, or 70 px > a stated 60), too tilted (θ 30: 60°
+    # from vertical)
+    wide = merge(edge(1000, 90, 0, 1), edge(1500, 90, 127, -1))
     assert detect_poles(wide, ROBUST).size == 0
+    wide = merge(edge(1000, 90, 20, 1), edge(1500, 90, 90, -1))
+    assert detect_poles(wide, ROBUST).size == 1
+    assert detect_poles(wide, PoleConfig(max_width_px=60)).size == 0
     tilted = merge(edge(1000, 30, 40, 1), edge(1500, 30, 50, -1))
     assert detect_poles(tilted, ROBUST).size == 0
     assert detect_poles(tilted, PAPER).size == 1
@@ -166,17 +173,40 @@ def test_robust_track_keeps_the_pole_against_a_stronger_jump():
     np.testing.assert_allclose(out["width"], 8, atol=1)
 
 
-def test_robust_column_at_slot_end_uses_the_track_velocity():
-    # +4 px per slot: after two detections the velocity is 4 px/slot. The ON spikes sit at
-    # 20 000..25 000 µs into the slot (mean 22 500), the OFF ones at 20 500..25 500 (mean
-    # 23 000): the pair's mean time is 22 750 µs, so the column at the slot's end is the
-    # measured one + 4 * (50 000 - 22 750) / 50 000 = + 2.18 px.
-    groups = [g for k in range(3) for g in (edge(k * 50_000 + 20_000, 90, 36 + 4 * k, 1),
-                                              edge(k * 50_000 + 20_500, 90, 44 + 4 * k, -1))]
-    mid = detect_poles(merge(*groups), PoleConfig(column_at_slot_end=False))
-    end = detect_poles(merge(*groups), ROBUST)
-    np.testing.assert_allclose(end["offset"][1:] - mid["offset"][1:], 2.18, atol=1e-4)
-    assert end["offset"][0] == mid["offset"][0]  # velocity unknown after one detection
+def test_robust_column_at_slot_end_uses_the_measured_drift():
+    # Both edges move +1 px per 1 ms from 20 ms into the slot: ON ρ 36..41 at 20..25 ms,
+    # OFF ρ 44..49 at 20.5..25.5 ms. Pooled slope 1 px/ms, shrunk by the prior:
+    # s_tt = 2 * 17.5e6 µs², prior (1 / 300e-6)² = 11.1e6 -> 0.7591 px/ms. At the pair's
+    # mean time (22.75 ms) ON is at 38.5 + 0.25 s, OFF at 46.5 - 0.25 s: centre 42.5, width
+    # 8 - 0.5 s = 7.62 px; moved to the slot's end by s * 27.25 ms = 20.69 px.
+    rows = [(20_000 + 1000 * i, 90, 36 + i, 1) for i in range(6)]
+    rows += [(20_500 + 1000 * i, 90, 44 + i, -1) for i in range(6)]
+    mid = detect_poles(merge(rows), PoleConfig(column_at_slot_end=False))
+    end = detect_poles(merge(rows), ROBUST)
+    slope = 35e6 / (35e6 + (1 / 300e-6) ** 2) * 1e-3  # px per µs
+    assert mid["offset"][0] == pytest.approx(42.5, abs=1e-4)
+    assert end["offset"][0] - mid["offset"][0] == pytest.approx(slope * 27_250, rel=1e-5)
+    assert mid["width"][0] == pytest.approx(8 - 500 * slope, abs=1e-4)
+
+
+def test_robust_reports_one_edge_with_the_track_width():
+    # A 30 px pole (ON 80, OFF 110) moves right by 10 px per slot; in slot 3 its OFF edge
+    # (predicted at 140) is past the sensor: the ON edge at 110 and the track's width of
+    # 30 px place the centre at 125, flagged edges = 1.
+    groups = []
+    for k in range(4):
+        t0 = k * 50_000
+        groups.append(edge(t0 + 24_000, 90, 80 + 10 * k, 1))
+        if k < 3:
+            groups.append(edge(t0 + 24_000, 90, 110 + 10 * k, -1))
+    out = detect_poles(merge(*groups), PoleConfig(column_at_slot_end=False,
+                                                  drift_correction=False))
+    assert out["edges"].tolist() == [2, 2, 2, 1]
+    np.testing.assert_allclose(out["width"], 30, atol=0.01)
+    np.testing.assert_allclose(out["offset"], [95.33, 105.33, 115.33, 125.33], atol=0.01)
+    off = detect_poles(merge(*groups), PoleConfig(column_at_slot_end=False,
+                                                  drift_correction=False, single_edge=False))
+    assert off.size == 3
 
 
 @pytest.mark.parametrize("velocity", [0.0, 60.0, -60.0])
@@ -336,7 +366,7 @@ def test_real_pen_sweep(shared_data):
 @pytest.mark.parametrize("seed", range(6))
 def test_cluster_kernel_equals_the_numpy_reference(seed):
     """The numba clustering gives the reference's labels, line for line, on random slots."""
-    from eventkit.pole import _cluster_kernel, cluster_lines
+    from eventkit.lines import _cluster_kernel, cluster_lines
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 400))
@@ -347,3 +377,30 @@ def test_cluster_kernel_equals_the_numpy_reference(seed):
     for rt, rr, support, lines in ((3, 3, 2.0, 8), (1, 2, 3.0, 16), (0, 0, 1.0, 4)):
         args = (theta.astype(np.int64), rho.astype(np.int64), weight, rt, rr, support, lines)
         np.testing.assert_array_equal(_cluster_kernel(*args), cluster_lines(*args))
+
+
+def test_event_refinement_is_chunk_invariant_and_bounded():
+    """Spikes and events fed in pieces give the poles of one call; the buffer stays small."""
+    from eventkit.snn import HoughSNN
+    from eventkit.synthetic import pole_pair
+
+    ev = pole_pair(64, 10, n_events=24_000, duration_us=300_000, velocity_px_s=120.0, rng=5)
+    sp = HoughSNN().process(ev)
+    whole = detect_poles(sp, ROBUST, events=ev)
+    det = PoleDetector(ROBUST)
+    parts = []
+    for a in range(0, 300_000, 7_000):
+        e = ev[(ev["t"] >= a) & (ev["t"] < a + 7_000)]
+        s = sp[(sp["t"] >= a) & (sp["t"] < a + 7_000)]
+        parts.append(det.process(s, until=a + 7_000, events=e))
+        held = sum(len(x) for x in det.state.events)
+        assert held <= 2 * 24_000 * 50_000 / 300_000  # at most about two slots of events
+    parts.append(det.finish())
+    assert np.concatenate(parts).tobytes() == whole.tobytes()
+    # the refit places the moving edges closer to the truth than the network alone
+    truth = 64 + 120.0 * whole["t"] * 1e-6
+    alone = detect_poles(sp, ROBUST)
+    err_refined = np.abs(whole["offset"][1:] - truth[1:])
+    err_alone = np.abs(alone["offset"][1:] - truth[1:len(alone)])
+    assert np.median(err_refined) <= 0.5 and np.median(err_refined) <= np.median(err_alone)
+    np.testing.assert_allclose(whole["width"], 10, atol=0.5)

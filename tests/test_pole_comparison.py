@@ -15,7 +15,7 @@ from pipelines import pole_comparison as pc
 def real(shared_data):
     """The full pen recording, the SNN-based paper and robust detectors (≈ 5 s)."""
     cfg = pc.ComparisonConfig(recording=str(shared_data / "dvs128_pen_sweeps.aedat"),
-                              detectors=("paper", "robust"))
+                              detectors=("paper", "robust", "robust, network edges only"))
     summary, reference = pc.real_comparison(cfg)
     return summary.set_index("detector"), reference
 
@@ -46,10 +46,23 @@ def test_robust_beats_paper_on_synthetic_clutter(clutter):
     assert set(per_slot["width_px"]) == {4.0, 12.0}
 
 
+def test_real_pen_sweep_meets_the_targets(real):
+    """Every moving slot of dvs128_pen_sweeps.aedat against the contrast-maximisation
+    reference at the slot's end (sweeps up to 265 px/s): at least 0.90 within 3 px
+    (measured 0.917, 22 of 24); a pole in at most 5 % of the horizontal-pen and quiet slots
+    (measured 2.9 % and 0 %)."""
+    summary, _ = real
+    assert summary.loc["robust", "within"] >= 0.90
+    assert summary.loc["robust", "horizontal"] <= 0.05
+    assert summary.loc["robust", "quiet"] <= 0.05
+    # the network's own edges trail a fast sweep: the refit to the events is what does it
+    assert summary.loc["robust, network edges only", "within"] < summary.loc["robust", "within"]
+
+
 def test_robust_beats_paper_on_real_pen_sweep(real):
     summary, _ = real
-    # measured: column error p90 3.48 px (robust) vs 7.99 px (paper), median 1.27 vs 3.68 px
-    assert summary.loc["robust", "col_p90"] <= 4.5
+    # measured: column error p90 2.86 px (robust) vs 7.99 px (paper)
+    assert summary.loc["robust", "col_p90"] <= 3.5
     assert summary.loc["paper", "col_p90"] >= 7.0
     assert summary.loc["paper", "col_p90"] - summary.loc["robust", "col_p90"] >= 3.0
     # measured: robust detects 92 % of the vertical slots (paper 100 %); poles while the pen
@@ -125,8 +138,32 @@ def test_main_writes_tables_and_config(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "| scene | detector |" in printed and "skipping the real recording" in printed
     assert {p.name for p in out.iterdir()} == {"synthetic.csv", "synthetic_by_width.csv",
-                                               "synthetic_slots.csv", "config.json"}
+                                               "accelerating.csv", "synthetic_slots.csv",
+                                               "config.json"}
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["comparison"]["widths_px"] == [8.0]
     assert cfg["detectors"]["paper"]["pole"]["method"] == "paper"
     assert cfg["snn"]["threshold"] == 40.0
+
+
+def test_accelerating_sweeps_are_followed_at_the_slot_end():
+    """From rest to ±300 px/s within 0.3 s and back, over and over (a hand-held object):
+    robust keeps the pole (measured: 96–100 % of the moving slots) and its column at the
+    slot's end is within 2 px (measured p90 0.4–0.9 px, median 0.3 px), in the clean and
+    the clutter scene, 4 and 12 px wide."""
+    cfg = pc.ComparisonConfig(seeds=1, widths_px=(4.0, 12.0), detectors=("robust",),
+                              scenes={k: pc.SCENES[k] for k in ("clean", "clutter")})
+    assert cfg.accelerating.peak_speed_px_s == 300.0 and cfg.accelerating.ramp_s == 0.3
+    per_case = pc.summarise(pc.accelerating_comparison(cfg), ["scene", "width_px"], cfg)
+    assert len(per_case) == 4
+    assert (per_case["det"] >= 0.9).all()
+    assert (per_case["col_p90"] <= 2.0).all()
+    assert (per_case["within"] >= 0.9).all()
+
+
+def test_accelerating_profile_by_hand():
+    sweep = pc.SweepConfig(profile="accelerating")  # 300 px/s peak, 0.3 s ramps, span 90 px
+    t = np.array([0, 150_000, 300_000, 600_000, 900_000, 1_200_000])
+    # at rest at 19 px; 11.25 px on after half a ramp (v²/2a at 150 px/s); the
+    # middle at the peak speed; the far end at rest; back through the middle; home
+    np.testing.assert_allclose(pc.sweep_column(t, sweep), [19, 30.25, 64, 109, 64, 19])

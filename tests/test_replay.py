@@ -41,7 +41,7 @@ def test_pole_stage_writes_snn_and_pole_groups_equal_to_the_library(approach, tm
     snn = read_group(result.output, "snn")
     np.testing.assert_array_equal(snn["theta"], spikes["theta"])
     np.testing.assert_array_equal(snn["t"], spikes["t"])
-    poles = detect_poles(spikes, PoleConfig())
+    poles = detect_poles(spikes, PoleConfig(), events=events)
     pole = read_group(result.output, "pole")
     np.testing.assert_array_equal(pole["t"], poles["t"])
     np.testing.assert_array_equal(pole["width"], poles["width"])

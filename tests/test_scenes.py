@@ -98,32 +98,36 @@ def test_level_camera_quaternion_round_trip():
     np.testing.assert_allclose(m[:, 0], [0, -1, 0], atol=1e-12)  # its right is −y
 
 
+CX = 63.5  # the optical axis in pixel-index coordinates (pixel centres at integers)
+
+
 def test_pole_straight_ahead():
     pole = Pole(x=0.0, y=2.0)
     gt = pole_ground_truth(ORIGIN, FACING_Y, pole)
     assert gt.depth == pytest.approx(2.0) and gt.distance == pytest.approx(2.0)
-    assert gt.offset_px == pytest.approx(64.0, abs=1e-9)
+    assert gt.offset_px == pytest.approx(CX, abs=1e-9)
     half = F * math.tan(math.asin(0.05 / 2.0))  # tangent rays
-    assert gt.left_px == pytest.approx(64 - half) and gt.right_px == pytest.approx(64 + half)
+    assert gt.left_px == pytest.approx(CX - half) and gt.right_px == pytest.approx(CX + half)
     assert gt.width_px == pytest.approx(F * 2 * 0.05 / 2.0, rel=1e-3)  # ≈ f·2r/d = 5.02 px
 
 
 def test_pole_off_axis_by_hand():
     """Camera at the origin facing +y, pole at (0.5, 2.0), r = 0.05 m."""
     pole = Pole(x=0.5, y=2.0)
-    gt = pole_ground_truth(ORIGIN, FACING_Y, pole)
+    # the axis's row: row 64 would look 0.5 px down and meet the pole below its foot (z = 0)
+    gt = pole_ground_truth(ORIGIN, FACING_Y, pole, row=CX)
     assert gt.depth == pytest.approx(2.0)
     assert gt.distance == pytest.approx(math.hypot(0.5, 2.0))
     alpha = math.atan2(0.5, 2.0)
     beta = math.asin(0.05 / math.hypot(0.5, 2.0))
-    left, right = 64 + F * math.tan(alpha - beta), 64 + F * math.tan(alpha + beta)
+    left, right = CX + F * math.tan(alpha - beta), CX + F * math.tan(alpha + beta)
     assert gt.left_px == pytest.approx(left) and gt.right_px == pytest.approx(right)
-    # the centre is near 64 + f·x/d = 89.11, the width near f·2r/d = 5.02 (the exact width
+    # the centre is near CX + f·x/d = 88.61, the width near f·2r/d = 5.02 (the exact width
     # is larger off axis by about 1/cos²α · cos α ≈ 3 %)
-    assert gt.offset_px == pytest.approx(64 + F * 0.5 / 2.0, abs=0.05)
+    assert gt.offset_px == pytest.approx(CX + F * 0.5 / 2.0, abs=0.05)
     assert gt.width_px == pytest.approx(F * 2 * 0.05 / 2.0, rel=0.04)
     assert gt.visible
-    assert pole_depth(ORIGIN, FACING_Y, pole) == gt.depth
+    assert pole_depth(ORIGIN, FACING_Y, pole, row=CX) == gt.depth
     assert pole_distance(ORIGIN, pole) == gt.distance
 
 
@@ -131,7 +135,7 @@ def test_pole_left_of_a_camera_facing_x():
     q = level_camera_quat(-math.pi / 2)  # facing +x; +y is to its left
     gt = pole_ground_truth((1.0, 0.0, 0.1), q, Pole(x=3.0, y=0.5))
     assert gt.depth == pytest.approx(2.0)
-    assert gt.offset_px == pytest.approx(64 - F * 0.5 / 2.0, abs=0.05)
+    assert gt.offset_px == pytest.approx(CX - F * 0.5 / 2.0, abs=0.05)
 
 
 def test_pole_behind_or_outside():
@@ -143,17 +147,17 @@ def test_pole_behind_or_outside():
 
 
 def test_pitched_camera_uses_the_row_plane():
-    """A camera pitched down by 10°: row 64 looks down 10°, the axis is met lower."""
+    """A camera pitched down by 10°: row CX looks down 10°, the axis is met lower."""
     p = math.radians(10)
     fwd = np.array([0, math.cos(p), -math.sin(p)])
     down = np.array([0, -math.sin(p), -math.cos(p)])
     q = mat_to_quat(np.stack([[1.0, 0, 0], down, fwd], axis=1))
     cam = (0.0, 0.0, 1.0)
-    d = pole_depth(cam, q, Pole(x=0.0, y=2.0))
+    d = pole_depth(cam, q, Pole(x=0.0, y=2.0), row=CX)
     # the axis point on the optical axis: (0, 2, 1 − 2·tan 10°); depth = 2 / cos 10°
     assert d == pytest.approx(2.0 / math.cos(p))
-    # the row through the horizon (row 64 − f·tan 10°) meets the axis at the camera's height
-    d_h = pole_depth(cam, q, Pole(x=0.0, y=2.0), row=64 - F * math.tan(p))
+    # the row through the horizon (row CX − f·tan 10°) meets the axis at the camera's height
+    d_h = pole_depth(cam, q, Pole(x=0.0, y=2.0), row=CX - F * math.tan(p))
     assert d_h == pytest.approx(2.0 * math.cos(p))
 
 
@@ -162,7 +166,7 @@ def test_ground_truth_from_the_simulated_camera():
     gt = pole_ground_truth(ph.camera_pos, ph.camera_quat, make_scene("paper-case2").pole)
     assert gt.depth == pytest.approx(1.550 + 0.920)
     assert gt.distance == pytest.approx(math.hypot(0.574 + 0.021, 2.47))
-    assert gt.offset_px == pytest.approx(64 + F * 0.595 / 2.47, abs=0.05)  # 88.2: right
+    assert gt.offset_px == pytest.approx(CX + F * 0.595 / 2.47, abs=0.05)  # 87.7: right
     assert 4.0 < gt.width_px < 4.3  # DESIGN: ≈ 4 px at 2.5 m
     gt1 = pole_ground_truth(ph.camera_pos, ph.camera_quat, make_scene("paper-case1").pole)
-    assert gt1.offset_px == pytest.approx(64 - F * 0.553 / 2.47, abs=0.05)  # left
+    assert gt1.offset_px == pytest.approx(CX - F * 0.553 / 2.47, abs=0.05)  # left

@@ -1,0 +1,91 @@
+"""Sub-pixel pole edges from the events themselves, guided by the network's pair of lines.
+
+The spiking network finds the pole; its spikes place each edge to about a pixel and trail a
+fast edge (a neuron fires only after ~40 events have reached its bin, and its ±3 px
+inhibition cuts a moving line's track into pieces). The events of the slot hold the edges far
+more precisely: each edge leaves a sheet of events ``x = c + s·(y − row) + v·(t − t_mid)``
+in (x, y, t). :func:`refine_pair` fits the two sheets of one pair jointly, one column per
+edge with a common tilt ``s`` and velocity ``v`` (a rigid pole), by least squares over the
+events of each edge's polarity within ``refine_window_px`` of the pair's own prediction,
+twice, each time about the last fit. This is contrast maximisation's model with a squared
+error in place of the contrast, started from the network's answer.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from eventkit.pole import PoleConfig
+
+REFINE_ITERATIONS = 2
+"""Selections and fits per pair: the second about the first fit's sheets."""
+
+
+def refine_pair(x, y, t, on, c_on: float, c_off: float, theta_deg: float, t_mid: float,
+                vel_px_per_us: float, cfg: PoleConfig):
+    """Refit a pair's two edges to the slot's events.
+
+    Parameters
+    ----------
+    x, y, t : (N,) float ndarray
+        The slot's events: column, row (px), time (µs from the slot's start).
+    on : (N,) bool ndarray
+        Their polarity (True: ON).
+    c_on, c_off : float
+        Columns of the ON and OFF edge at ``cfg.row`` and time ``t_mid``, px.
+    theta_deg : float
+        The pair's Hough angle (90: vertical).
+    t_mid : float
+        µs from the slot's start.
+    vel_px_per_us : float
+        The pair's column velocity.
+
+    Returns
+    -------
+    tuple (c_on, c_off, velocity) or None
+        Refitted columns at ``t_mid`` (px) and velocity (px/µs); None when an edge has fewer
+        than ``cfg.refine_min_events`` events in its window or the fit is degenerate.
+
+    Examples
+    --------
+    >>> from eventkit.pole import PoleConfig
+    >>> rng = np.random.default_rng(0)
+    >>> t = rng.uniform(0, 50_000, 800)
+    >>> y = rng.uniform(0, 128, 800)
+    >>> on = np.arange(800) % 2 == 0          # ON edge at 40 + 2e-4·t, OFF 10 px right
+    >>> x = 40 + 2e-4 * t + np.where(on, 0.0, 10.0) + rng.normal(0, 0.3, 800)
+    >>> c_on, c_off, v = refine_pair(x, y, t, on, 44.0, 56.0, 90.0, 25_000, 0.0, PoleConfig())
+    >>> round(c_on, 1), round(c_off, 1), round(v * 1e6)     # truth: 45, 55 at 25 ms, 200 px/s
+    (45.0, 55.0, 200)
+    """
+    slope = -1.0 / math.tan(math.radians(theta_deg)) if theta_deg % 180 else 0.0
+    dy = y - cfg.row
+    dt = t - t_mid
+    cols = np.array([c_on, c_off], np.float64)
+    vel = float(vel_px_per_us)
+    for _ in range(REFINE_ITERATIONS):
+        pred_on = cols[0] + slope * dy + vel * dt
+        pred_off = cols[1] + slope * dy + vel * dt
+        sel_on = on & (np.abs(x - pred_on) <= cfg.refine_window_px)
+        sel_off = ~on & (np.abs(x - pred_off) <= cfg.refine_window_px)
+        n_on, n_off = int(sel_on.sum()), int(sel_off.sum())
+        if min(n_on, n_off) < cfg.refine_min_events:
+            return None
+        sel = sel_on | sel_off
+        a = np.empty((n_on + n_off, 4))
+        is_on = sel_on[sel]
+        a[:, 0] = is_on
+        a[:, 1] = ~is_on
+        a[:, 2] = dy[sel]
+        a[:, 3] = dt[sel]
+        sol, *_ = np.linalg.lstsq(a, x[sel], rcond=None)
+        if not np.all(np.isfinite(sol)):
+            return None
+        cols, slope, vel = sol[:2], float(sol[2]), float(sol[3])
+    if abs(slope) > math.tan(math.radians(cfg.max_tilt_deg)):
+        return None
+    return float(cols[0]), float(cols[1]), vel

@@ -1,0 +1,319 @@
+"""The robust pole method: strongest edge pair, measured drift, a width filter, one-edge mode.
+
+Used by :class:`eventkit.pole.PoleDetector` with ``method="robust"``; see
+docs/algorithms.md for the measurements behind each step. Per slot:
+
+1. Lines are extracted per polarity (:func:`eventkit.lines.extract_lines`).
+2. Every ON line is paired with every OFF line (:func:`pair_candidates`): lines within
+   ``max_dtheta_deg``, mean angle within ``max_tilt_deg`` of vertical, width between
+   ``min_width_px`` and ``max_width_px``, centre inside the sensor. Both edges are taken at
+   the pair's mean spike time with one common drift (a rigid pole), and the column is moved
+   to the slot's end with that measured drift: the pole's image moves up to several px per
+   slot, and the drift of this very slot predicts its end better than any track.
+3. The pair with the most support (the weaker line's spikes) wins, unless the live track
+   has a consistent pair (column within ``gate_column_px·√gap`` of its prediction, width
+   within 3σ of its filtered width plus 20 %) at least ``track_preference`` as strong: then
+   that one, so that a flicker of clutter does not steal the pole.
+4. The width is filtered by a constant-rate Kalman filter whose process noise grows with
+   the width (``width_process``, relative per slot) against a measurement noise of
+   ``width_noise_px``: a far pole's 4 px width is averaged over many slots, a near pole's
+   fast-changing 40 px width follows its measurements.
+5. One edge in view (``single_edge``): when the track's prediction puts one edge outside
+   the sensor and a line lies within the gate of the other edge, the pole is reported from
+   that edge and the track's width, with ``edges = 1``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from eventkit.lines import extract_lines, follow_motion, line_column, merge_moving
+from eventkit.pole_refine import refine_pair
+
+if TYPE_CHECKING:
+    from eventkit.pole import PoleConfig
+
+CAND_FIELDS = ("theta", "width", "column", "strength", "total", "t_mid", "velocity",
+               "column_on", "column_off")
+"""Columns of :func:`pair_candidates`' array: theta deg, width px (at ``t_mid``), column px
+(at the slot's end, or at ``t_mid`` without ``column_at_slot_end``), strength (the weaker
+line's support), total support, ``t_mid`` µs from the slot's start, velocity of the column
+px per slot (the pair's common drift), and the ON and the OFF edge's columns at ``t_mid``."""
+_TH, _W, _COL, _STR, _TOT, _TMID, _VEL, _CON, _COFF = range(9)
+
+SINGLE_EDGE_MIN_HITS = 3
+"""Pairs a track must have reported before its width stands in for a missing edge."""
+
+SPIKE_RHO_SD_PX = 1.0
+"""Scatter of one spike's ρ about its line, px (the network's ±3 px inhibition window and
+integer ρ), for the drift's shrinkage."""
+
+
+@dataclass
+class Track:
+    """The robust method's track of the pole across slots."""
+
+    slot: int
+    """Slot of the last report."""
+    column: float
+    """Centre column at that slot's end, px."""
+    velocity: float
+    """Column velocity, px per slot (the last measured drift)."""
+    width: np.ndarray
+    """Kalman state ``[w, dw/dslot]``, px and px per slot."""
+    cov: np.ndarray
+    """Its 2x2 covariance."""
+    mid: tuple[float, float] = (math.nan, math.nan)
+    """The last pair's column at its mean spike time and that time, (px, µs absolute)."""
+    single: int = 0
+    """Consecutive one-edge reports up to the last one."""
+    strength: float = 0.0
+    """Support of the weaker edge of the last pair reported."""
+    hits: int = 1
+    """Pairs reported on this track (a new track has one)."""
+
+    def predict(self, slot: int, cfg: PoleConfig) -> tuple[float, np.ndarray, np.ndarray]:
+        """Column, width state and covariance predicted for ``slot``."""
+        gap = slot - self.slot
+        f = np.array([[1.0, gap], [0.0, 1.0]])
+        x = f @ self.width
+        q = (cfg.width_process * max(float(x[0]), 1.0)) ** 2
+        noise = q * np.array([[gap ** 3 / 3, gap ** 2 / 2], [gap ** 2 / 2, gap]])
+        return self.column + self.velocity * gap, x, f @ self.cov @ f.T + noise
+
+
+def new_track(slot: int, column: float, velocity: float, width: float,
+              cfg: PoleConfig) -> Track:
+    """A track started from one measurement."""
+    cov = np.diag([cfg.width_noise_px ** 2, (0.1 * width) ** 2])
+    return Track(slot, column, velocity, np.array([width, 0.0]), cov)
+
+
+def pair_candidates(lp: np.ndarray, lm: np.ndarray, cfg: PoleConfig) -> np.ndarray:
+    """Every admissible pairing of an ON line with an OFF line, as an (M, 7) array.
+
+    Columns as :data:`CAND_FIELDS`.
+    """
+    if lp.size == 0 or lm.size == 0:
+        return np.empty((0, len(CAND_FIELDS)))
+    a, b = lp[:, None], lm[None, :]
+    shape = (lp.size, lm.size)
+    tc = (a["theta"] + b["theta"]) / 2
+    tmid = np.broadcast_to((a["t_mean"] + b["t_mean"]) / 2, shape)
+    ra = np.broadcast_to(a["rho"], shape)
+    rb = np.broadcast_to(b["rho"], shape)
+    beta = np.zeros(shape)
+    if cfg.drift_correction:
+        # one drift of rho for both edges, pooled from their spikes (px per µs)
+        # shrunk toward 0 by a prior of ±drift_prior_px_s against a spike scatter of
+        # SPIKE_RHO_SD_PX, so that a short burst of spikes does not extrapolate far
+        stt = a["s_tt"] + b["s_tt"]
+        prior = (SPIKE_RHO_SD_PX / (cfg.drift_prior_px_s * 1e-6)) ** 2
+        beta = (a["s_tr"] + b["s_tr"]) / (stt + prior)
+        ra = ra + beta * (tmid - a["t_mean"])
+        rb = rb + beta * (tmid - b["t_mean"])
+    ca = line_column(np.broadcast_to(a["theta"], shape), ra, cfg.row)
+    cb = line_column(np.broadcast_to(b["theta"], shape), rb, cfg.row)
+    sin = np.sin(np.deg2rad(tc))
+    width = np.abs(ca - cb) * sin
+    col = (ca + cb) / 2
+    with np.errstate(divide="ignore", invalid="ignore"):  # horizontal pairs are refused below
+        vel = beta / sin * cfg.slot_us  # column px per slot
+    end = col + vel * (cfg.slot_us - tmid) / cfg.slot_us if cfg.column_at_slot_end else col
+    ok = ((np.abs(a["theta"] - b["theta"]) <= cfg.max_dtheta_deg)
+          & (np.abs(tc - 90) <= cfg.max_tilt_deg)
+          & (width >= cfg.min_width_px) & (width <= cfg.width_limit_px)
+          & (col >= 0) & (col <= cfg.sensor_width - 1))
+    sup = np.broadcast_to(np.minimum(a["support"], b["support"]), shape)
+    if cfg.interior_ratio < 1:
+        ok &= _interior_support(lp, lm, ca, cb, tc, cfg) < cfg.interior_ratio * sup
+    tot = np.broadcast_to(a["support"] + b["support"], shape)
+    return np.stack([tc[ok], width[ok], end[ok], sup[ok], tot[ok], tmid[ok], vel[ok], ca[ok],
+                     cb[ok]], axis=1)
+
+
+def _interior_support(lp, lm, ca, cb, tc, cfg: PoleConfig) -> np.ndarray:
+    """Per pair, the largest support of another near-parallel line between its edges.
+
+    A pole is textureless (the paper's third condition): a strong line inside a pair means
+    the pair spans something else, e.g. a pole's edge and a wall's corner far apart.
+    """
+    lines = np.concatenate([lp, lm])
+    cols = line_column(lines["theta"], lines["rho"], cfg.row)
+    lo = np.minimum(ca, cb)[..., None] + cfg.interior_margin_px
+    hi = np.maximum(ca, cb)[..., None] - cfg.interior_margin_px
+    inside = ((cols > lo) & (cols < hi)
+              & (np.abs(lines["theta"] - tc[..., None]) <= cfg.max_dtheta_deg))
+    return np.where(inside, lines["support"], 0.0).max(axis=-1)
+
+
+def _strongest(c: np.ndarray, idx: np.ndarray | None = None) -> int:
+    """Index of the strongest candidate: strength, then total support, then narrower."""
+    if idx is None:
+        idx = np.arange(c.shape[0])
+    return int(idx[np.lexsort((c[idx, _W], -c[idx, _TOT], -c[idx, _STR]))[0]])
+
+
+def _consistent(c: np.ndarray, track: Track, slot: int, cfg: PoleConfig) -> np.ndarray:
+    pred, x, cov = track.predict(slot, cfg)
+    gap = slot - track.slot
+    s = float(cov[0, 0]) + cfg.width_noise_px ** 2
+    width_gate = 3 * math.sqrt(s) + 0.2 * float(x[0])
+    return ((np.abs(c[:, _COL] - pred) <= cfg.gate_column_px * math.sqrt(gap))
+            & (np.abs(c[:, _W] - x[0]) <= width_gate))
+
+
+def _update_width(track: Track, slot: int, width: float, cfg: PoleConfig):
+    """Kalman update of the track's width with a measurement; returns (state, cov)."""
+    _, x, cov = track.predict(slot, cfg)
+    s = float(cov[0, 0]) + cfg.width_noise_px ** 2
+    gain = cov[:, 0] / s
+    return x + gain * (width - x[0]), cov - np.outer(gain, cov[0, :])
+
+
+def _line_velocity(line, cfg: PoleConfig) -> float:
+    if not cfg.drift_correction:
+        return 0.0
+    prior = (SPIKE_RHO_SD_PX / (cfg.drift_prior_px_s * 1e-6)) ** 2
+    return float(line["s_tr"] / (line["s_tt"] + prior)
+                 / math.sin(math.radians(line["theta"])) * cfg.slot_us)
+
+
+def _single_edge(lines: np.ndarray, track: Track, slot: int, cfg: PoleConfig):
+    """The pole from one visible edge and the track's width, or None.
+
+    Returns (theta, width, column, velocity, support).
+    """
+    pred, x, _ = track.predict(slot, cfg)
+    half = float(track.width[0]) / 2
+    left, right = pred - half, pred + half
+    last = cfg.sensor_width - 1
+    margin = cfg.single_edge_margin_px
+    if left < -margin and 0 <= right <= last:
+        edge, sign = right, -1.0   # the right edge is seen; the centre lies left of it
+    elif 0 <= left <= last and right > last + margin:
+        edge, sign = left, 1.0
+    else:
+        return None
+    if lines.size == 0:
+        return None
+    gap = slot - track.slot
+    ok = np.abs(lines["theta"] - 90) <= cfg.max_tilt_deg
+    cols = line_column(lines["theta"], lines["rho"], cfg.row)
+    ok &= np.abs(cols - edge) <= cfg.gate_column_px * math.sqrt(gap)
+    if not ok.any():
+        return None
+    k = int(np.flatnonzero(ok)[np.argmax(lines["support"][ok])])
+    line = lines[k]
+    vel = _line_velocity(line, cfg) if cfg.drift_correction else track.velocity
+    col = float(cols[k])
+    if cfg.column_at_slot_end:
+        col += vel * (cfg.slot_us - float(line["t_mean"])) / cfg.slot_us
+    return (float(line["theta"]), float(track.width[0]), col + sign * half, vel,
+            float(line["support"]))
+
+
+def robust_pole(theta, rho, t, polarity, cfg: PoleConfig, track: Track | None, slot: int,
+                weight=None, events=None):
+    """The robust method's pole for one slot, and the updated track.
+
+    Parameters
+    ----------
+    theta, rho, t, polarity : (N,) ndarray
+        The slot's spikes; ``t`` in µs relative to the slot's start.
+    weight : (N,) ndarray, optional
+        Per-spike weights (see :func:`eventkit.lines.extract_lines`).
+    events : tuple (x, y, t, on) of (M,) ndarrays, optional
+        The slot's events (``t`` µs from the slot's start), to refine the chosen pair
+        (:func:`eventkit.pole_refine.refine_pair`) when ``cfg.refine_events``.
+
+    Returns
+    -------
+    pole : tuple (theta, width, offset, edges) or None
+    track : Track or None
+    """
+    if track is not None and slot - track.slot > cfg.track_timeout_slots:
+        track = None
+    kw = dict(cluster_dtheta_deg=cfg.cluster_dtheta_deg, cluster_drho_px=cfg.cluster_drho_px,
+              min_support=cfg.min_support, max_lines=cfg.max_lines)
+    pos = polarity > 0
+    wt = np.ones(theta.size) if weight is None else weight
+    lines_p = extract_lines(theta[pos], rho[pos], t[pos], wt[pos], **kw)
+    lines_m = extract_lines(theta[~pos], rho[~pos], t[~pos], wt[~pos], **kw)
+    if cfg.merge_moving:
+        fkw = dict(cluster_dtheta_deg=cfg.cluster_dtheta_deg,
+                   cluster_drho_px=cfg.cluster_drho_px)
+        lines_p = merge_moving(follow_motion(lines_p, theta[pos], rho[pos], t[pos], wt[pos],
+                                             **fkw))
+        lines_m = merge_moving(follow_motion(lines_m, theta[~pos], rho[~pos], t[~pos],
+                                             wt[~pos], **fkw))
+    cand = pair_candidates(lines_p, lines_m, cfg)
+    best = _strongest(cand) if cand.shape[0] else None
+    floor = cfg.track_preference * cand[best, _STR] if best is not None else 0.0
+    if track is not None:
+        if best is not None:
+            ok = _consistent(cand, track, slot, cfg)
+            if ok.any():
+                k = _strongest(cand, np.flatnonzero(ok))
+                if cand[k, _STR] >= floor:
+                    return _report_pair(_refined(cand[k], events, cfg), track, slot, cfg)
+        if (cfg.single_edge and track.single < cfg.track_timeout_slots
+                and track.hits >= SINGLE_EDGE_MIN_HITS):
+            one = _single_edge(np.concatenate([lines_p, lines_m]), track, slot, cfg)
+            # a visible edge must beat every pair: a seen pair is better evidence
+            if one is not None and (best is None or one[4] >= cand[best, _STR]):
+                th, w, col, vel, _ = one
+                _, _, cov = track.predict(slot, cfg)
+                # the width is held, not extrapolated: nothing measures it now
+                return (th, w, col, 1), Track(slot, col, vel, np.array([w, 0.0]), cov,
+                                              single=track.single + 1, hits=track.hits,
+                                              strength=track.strength)
+    if best is None:
+        return None, track
+    if track is not None and cand[best, _STR] < cfg.replace_ratio * track.strength:
+        return None, track  # a weak pair elsewhere does not end a strong track at once
+    return _report_pair(_refined(cand[best], events, cfg), None, slot, cfg)
+
+
+def _refined(c: np.ndarray, events, cfg: PoleConfig) -> np.ndarray:
+    """The candidate with its edges refitted to the events, or as it is."""
+    if events is None or not cfg.refine_events:
+        return c
+    vel = c[_VEL] / cfg.slot_us
+    fit = refine_pair(*events, c[_CON], c[_COFF], c[_TH], c[_TMID], vel, cfg)
+    if fit is None:
+        return c
+    c_on, c_off, vel = fit
+    out = c.copy()
+    out[_CON], out[_COFF], out[_VEL] = c_on, c_off, vel * cfg.slot_us
+    out[_W] = abs(c_on - c_off) * math.sin(math.radians(c[_TH]))
+    mid = (c_on + c_off) / 2
+    out[_COL] = (mid + vel * (cfg.slot_us - c[_TMID]) if cfg.column_at_slot_end else mid)
+    return out
+
+
+def _report_pair(c: np.ndarray, track: Track | None, slot: int, cfg: PoleConfig):
+    vel, width, t_mid = float(c[_VEL]), float(c[_W]), float(c[_TMID])
+    col_mid = float(c[_COL]) - (vel * (cfg.slot_us - t_mid) / cfg.slot_us
+                                if cfg.column_at_slot_end else 0.0)
+    mid = (col_mid, slot * cfg.slot_us + t_mid)
+    if track is not None and slot - track.slot <= 2 and math.isfinite(track.mid[0]):
+        between = (col_mid - track.mid[0]) / (mid[1] - track.mid[1]) * cfg.slot_us
+        vel = between if not cfg.drift_correction else (
+            cfg.velocity_blend * between + (1 - cfg.velocity_blend) * vel)
+    elif not cfg.drift_correction:
+        vel = 0.0
+    col = col_mid + (vel * (cfg.slot_us - t_mid) / cfg.slot_us
+                     if cfg.column_at_slot_end else 0.0)
+    if track is None:
+        track = new_track(slot, col, vel, width, cfg)
+    else:
+        x, cov = _update_width(track, slot, width, cfg)
+        track = Track(slot, col, vel, x, cov, hits=track.hits + 1)
+    track.mid = mid
+    track.strength = float(c[_STR])
+    return (float(c[_TH]), float(track.width[0]), col, 2), track
