@@ -615,7 +615,7 @@ def plot_width_distance(data: WidthDistance) -> Figure:
         hidden = []
         for values, name, style in (
                 (data.depth_paper_m, "Eq. 4 (paper)", {"color": "tab:orange", "ms": 3.5}),
-                (data.depth_robust_m, "robust (1/w line fit)", {"color": "tab:green",
+                (data.depth_robust_m, "robust (bearing-corrected width fit)", {"color": "tab:green",
                                                                 "ms": 3.5})):
             stats = compare_with_truth(data.depth_t_us, values, data.gt_t_us, data.gt_depth_m)
             label = _error_label(name, stats, "%") if finite_gt.size else name
@@ -623,6 +623,9 @@ def plot_width_distance(data: WidthDistance) -> Figure:
             out = int(np.sum(np.isfinite(values) & ((values > ymax) | (values < 0))))
             if out:
                 hidden.append(f"{out} {name} estimates")
+        if finite_gt.size:
+            ax.text(1.01, 0.45, _bin_note(data), transform=ax.transAxes, fontsize=7,
+                    color="0.3", ha="left", va="bottom")
         if hidden:
             note = "\n".join([f"not shown, outside 0–{ymax:.1f} m:", *hidden])
             ax.text(1.01, 0.0, note, transform=ax.transAxes, ha="left", va="bottom",
@@ -633,6 +636,19 @@ def plot_width_distance(data: WidthDistance) -> Figure:
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time (s)")
     return fig
+
+
+def _bin_note(data: WidthDistance) -> str:
+    """The robust estimator's median relative error per 0.5 m bin of the true depth."""
+    from pipelines.metrics import DEPTH_BINS_M, depth_errors
+
+    parts = []
+    for lo, hi in DEPTH_BINS_M:
+        r = depth_errors(data.depth_t_us, data.depth_robust_m, data.gt_t_us, data.gt_depth_m,
+                         depth_range_m=(lo, hi))
+        e = r["rel_err_median"]
+        parts.append(f"  {lo:g}–{hi:g} m: " + ("n/a" if e != e else f"{100 * e:.0f} %"))
+    return "\n".join(["robust, median relative error", "per true-depth bin:", *parts])
 
 
 def _command_summary(t_s: np.ndarray, c: np.ndarray) -> str:
