@@ -196,16 +196,22 @@ def extract_lines(theta, rho, t=None, weight=None, *, cluster_dtheta_deg=3,
     # the kernel's box sums are exact, hence equal to the reference's, for integer weights
     exact = bool(np.all(wt == np.round(wt)) and np.all(np.abs(wt) < 2**40))
     labels = _cluster_kernel(*args) if (exact and theta.size) else cluster_lines(*args)
-    out = []
-    for k in range(int(labels.max()) + 1 if labels.size else 0):
-        member = labels == k
-        r, tm, w = rho[member].astype(np.float64), tt[member], wt[member]
-        sw = w.sum()
-        rm, tmm = (w @ r) / sw, (w @ tm) / sw
-        dt = tm - tmm
-        out.append(((w @ theta[member]) / sw, rm, sw, tmm, float(w @ (dt * dt)),
-                    float(w @ (dt * (r - rm)))))
-    return np.array(out, dtype=LINE_DTYPE)
+    n_lines = int(labels.max()) + 1 if labels.size else 0
+    out = np.empty(n_lines, LINE_DTYPE)
+    if n_lines == 0:
+        return out
+    m = labels >= 0
+    lab, w = labels[m], wt[m]
+    r, tm = rho[m].astype(np.float64), tt[m]
+    sw = np.bincount(lab, w, n_lines)
+    out["support"] = sw
+    out["theta"] = np.bincount(lab, w * theta[m], n_lines) / sw
+    out["rho"] = rm = np.bincount(lab, w * r, n_lines) / sw
+    out["t_mean"] = tmm = np.bincount(lab, w * tm, n_lines) / sw
+    dt = tm - tmm[lab]
+    out["s_tt"] = np.bincount(lab, w * dt * dt, n_lines)
+    out["s_tr"] = np.bincount(lab, w * dt * (r - rm[lab]), n_lines)
+    return out
 
 
 def _pooled(a, b) -> tuple:
@@ -241,6 +247,10 @@ def merge_moving(lines: np.ndarray, *, max_dtheta_deg: float = 3.0, max_gap_px: 
     >>> m.size, float(m["rho"][0]), float(m["s_tr"][0] / m["s_tt"][0]) * 1e3
     (1, 45.0, 1.0)
     """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v0 = np.where(lines["s_tt"] > 0, lines["s_tr"] / lines["s_tt"], 0.0)
+    if np.count_nonzero(np.abs(v0) >= min_speed_px_per_us) < 2:
+        return lines[np.argsort(-lines["support"], kind="stable")]  # nothing moves: no pieces
     out = [tuple(row) for row in lines.tolist()]
     joined = True
     while joined and len(out) > 1:
@@ -276,6 +286,67 @@ def _stats(theta, rho, t, w) -> tuple:
 
 def follow_motion(lines: np.ndarray, theta, rho, t, weight=None, *, cluster_dtheta_deg=3,
                   cluster_drho_px=3, iterations=3) -> np.ndarray:
+    """:func:`follow_motion_reference`, by a numba kernel (the same result, to rounding)."""
+    if lines.size == 0:
+        return lines
+    th = np.asarray(theta, np.float64)
+    r = np.asarray(rho, np.float64)
+    tt = np.asarray(t, np.float64)
+    w = np.ones(th.size) if weight is None else np.asarray(weight, np.float64)
+    start = np.stack([lines[f] for f in LINE_DTYPE.names], axis=1).astype(np.float64)
+    stats, ok = _follow_kernel(start, th, r, tt, w, cluster_dtheta_deg + 0.5,
+                               cluster_drho_px + 0.5, iterations)
+    res = np.empty(int(ok.sum()), LINE_DTYPE)
+    for i, name in enumerate(LINE_DTYPE.names):
+        res[name] = stats[ok, i]
+    return res[np.argsort(-res["support"], kind="stable")]
+
+
+@numba.njit(cache=True)
+def _follow_kernel(start, th, r, tt, w, half_theta, half_rho, iterations):
+    n = th.size
+    taken = np.zeros(n, np.bool_)
+    member = np.zeros(n, np.bool_)
+    out = start.copy()
+    ok = np.zeros(start.shape[0], np.bool_)
+    for k in range(start.shape[0]):
+        cur = start[k].copy()
+        found = False
+        for _ in range(iterations):
+            v = cur[5] / cur[4] if cur[4] > 0 else 0.0
+            sw = swr = swt = swth = 0.0
+            for i in range(n):
+                member[i] = (not taken[i] and abs(th[i] - cur[0]) <= half_theta
+                             and abs(r[i] - cur[1] - v * (tt[i] - cur[3])) <= half_rho)
+                if member[i]:
+                    sw += w[i]
+                    swr += w[i] * r[i]
+                    swt += w[i] * tt[i]
+                    swth += w[i] * th[i]
+            if sw == 0.0:
+                found = False
+                break
+            found = True
+            rm, tm = swr / sw, swt / sw
+            stt = str_ = 0.0
+            for i in range(n):
+                if member[i]:
+                    dt = tt[i] - tm
+                    stt += w[i] * dt * dt
+                    str_ += w[i] * dt * (r[i] - rm)
+            cur[0], cur[1], cur[2], cur[3], cur[4], cur[5] = swth / sw, rm, sw, tm, stt, str_
+        if found:
+            for i in range(n):
+                if member[i]:
+                    taken[i] = True
+            out[k] = cur
+            ok[k] = True
+    return out, ok
+
+
+def follow_motion_reference(lines: np.ndarray, theta, rho, t, weight=None, *,
+                            cluster_dtheta_deg=3, cluster_drho_px=3,
+                            iterations=3) -> np.ndarray:
     """Re-gather each line's spikes in a window that moves with the line.
 
     :func:`extract_lines` takes spikes within ``±cluster_drho_px`` of a fixed ρ; a line that

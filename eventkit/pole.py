@@ -383,7 +383,7 @@ class PoleDetector:
     >>> sp = np.array([(1000, 90, 40, 1), (2000, 90, 50, -1)], dtype=SPIKE_DTYPE)
     >>> det = PoleDetector(PoleConfig(method="paper"))
     >>> det.process(sp).size, det.finish().tolist()
-    (0, [(50000, 90.0, 10.0, 45.0)])
+    (0, [(50000, 90.0, 10.0, 45.0, 2)])
     """
 
     def __init__(self, config: PoleConfig | None = None):
@@ -450,8 +450,11 @@ class PoleDetector:
             keep = max(known) // slot_us * slot_us if known else None
         if keep is None:
             return
-        ev = np.concatenate(st.events)
-        st.events = [ev[ev["t"] >= keep]]
+        if len(st.events) > 1:
+            st.events = [np.concatenate(st.events)]
+        ev = st.events[0]
+        if ev.size and ev["t"][0] < keep:
+            st.events = [ev[np.searchsorted(ev["t"], keep):]]
 
     def finish(self) -> np.ndarray:
         """Close the open slot; return its pole (if any) as a (0,) or (1,) POLE_DTYPE array."""
@@ -487,11 +490,12 @@ class PoleDetector:
         st = self.state
         if not st.events:
             return None
-        ev = np.concatenate(st.events)
+        ev = np.concatenate(st.events) if len(st.events) > 1 else st.events[0]
         start = st.slot * self.config.slot_us
         end = start + self.config.slot_us
-        st.events = [ev[ev["t"] >= end]]
-        ev = ev[(ev["t"] >= start) & (ev["t"] < end)]
+        a, b = np.searchsorted(ev["t"], [start, end])  # events come in time order
+        st.events = [ev[b:]]
+        ev = ev[a:b]
         if not ev.size:
             return None
         return (ev["x"].astype(np.float64), ev["y"].astype(np.float64),

@@ -25,6 +25,23 @@ REFINE_ITERATIONS = 2
 """Selections and fits per pair: the second about the first fit's sheets."""
 
 
+def _solve(x, dy, dt, sel_on, sel_off):
+    """Least squares of ``x = c_on·[on] + c_off·[off] + s·dy + v·dt`` by its 4×4 normal
+    equations (the design's columns are an indicator each, dy and dt); None if singular."""
+    sel = sel_on | sel_off
+    a = np.empty((int(sel.sum()), 4))
+    on = sel_on[sel]
+    a[:, 0] = on
+    a[:, 1] = ~on
+    a[:, 2] = dy[sel]
+    a[:, 3] = dt[sel]
+    try:
+        sol = np.linalg.solve(a.T @ a, a.T @ x[sel])
+    except np.linalg.LinAlgError:
+        return None
+    return sol if np.all(np.isfinite(sol)) else None
+
+
 def refine_pair(x, y, t, on, c_on: float, c_off: float, theta_deg: float, t_mid: float,
                 vel_px_per_us: float, cfg: PoleConfig):
     """Refit a pair's two edges to the slot's events.
@@ -75,15 +92,8 @@ def refine_pair(x, y, t, on, c_on: float, c_off: float, theta_deg: float, t_mid:
         n_on, n_off = int(sel_on.sum()), int(sel_off.sum())
         if min(n_on, n_off) < cfg.refine_min_events:
             return None
-        sel = sel_on | sel_off
-        a = np.empty((n_on + n_off, 4))
-        is_on = sel_on[sel]
-        a[:, 0] = is_on
-        a[:, 1] = ~is_on
-        a[:, 2] = dy[sel]
-        a[:, 3] = dt[sel]
-        sol, *_ = np.linalg.lstsq(a, x[sel], rcond=None)
-        if not np.all(np.isfinite(sol)):
+        sol = _solve(x, dy, dt, sel_on, sel_off)
+        if sol is None:
             return None
         cols, slope, vel = sol[:2], float(sol[2]), float(sol[3])
     if abs(slope) > math.tan(math.radians(cfg.max_tilt_deg)):

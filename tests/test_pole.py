@@ -404,3 +404,23 @@ def test_event_refinement_is_chunk_invariant_and_bounded():
     err_alone = np.abs(alone["offset"][1:] - truth[1:len(alone)])
     assert np.median(err_refined) <= 0.5 and np.median(err_refined) <= np.median(err_alone)
     np.testing.assert_allclose(whole["width"], 10, atol=0.5)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_follow_motion_kernel_equals_the_numpy_reference(seed):
+    """The numba follow_motion gives the reference's lines on random moving slots."""
+    from eventkit.lines import extract_lines, follow_motion, follow_motion_reference
+
+    rng = np.random.default_rng(seed)
+    n = 400
+    t = np.sort(rng.uniform(0, 50_000, n))
+    theta = np.clip(np.round(90 + rng.normal(0, 2, n)), 0, 179).astype(np.int64)
+    speed = rng.choice([-2e-4, 0.0, 3e-4])  # px per µs: up to 15 px over the slot
+    rho = np.round(40 + rng.integers(0, 3, n) * 20 + speed * t
+                   + rng.normal(0, 0.7, n)).astype(np.int64)
+    lines = extract_lines(theta, rho, t)
+    fast = follow_motion(lines, theta, rho, t)
+    ref = follow_motion_reference(lines, theta, rho, t)
+    assert fast.size == ref.size > 0
+    for name in ref.dtype.names:
+        np.testing.assert_allclose(fast[name], ref[name], rtol=1e-9, atol=1e-6)
