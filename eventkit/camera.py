@@ -5,6 +5,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+
+def bearing_rad(column_px, *, fov_deg: float = 65.0, width: int = 128):
+    """Bearing of image column ``l`` from the optical axis, rad (+ right):
+    ``atan((l − cx) / f)`` with the axis at ``cx = (width − 1)/2`` and
+    ``f = (width/2) / tan(fov/2)`` (:class:`Camera`).
+
+    Examples
+    --------
+    >>> round(float(np.degrees(bearing_rad(127.5))), 9)   # 64 px right of the axis: the edge
+    32.5
+    """
+    cam = Camera(width=width, fov_deg=fov_deg)
+    return np.arctan((np.asarray(column_px, np.float64) - cam.cx) / cam.focal_px)
+
 
 @dataclass(frozen=True, kw_only=True)
 class Camera:

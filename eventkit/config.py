@@ -9,11 +9,37 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import typing
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+import numpy as np
+
 from eventkit.errors import ConfigError
+
+
+def check_numbers(section: str, config: Any, names: Iterable[str], *, minimum: float = 0.0,
+                  strict: bool = False) -> None:
+    """Raise :class:`ConfigError` unless each named field of ``config`` is a finite number
+    at least ``minimum`` (above it with ``strict``); booleans are not numbers.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> check_numbers("depth", SimpleNamespace(a=0.0, b=2), ["a", "b"])
+    >>> check_numbers("depth", SimpleNamespace(a=0.0), ["a"], strict=True)
+    Traceback (most recent call last):
+    ...
+    eventkit.errors.ConfigError: depth.a=0.0: must be a number > 0
+    """
+    for name in names:
+        v = getattr(config, name)
+        number = (not isinstance(v, bool) and isinstance(v, int | float | np.number)
+                  and math.isfinite(v))
+        if not (number and (v > minimum if strict else v >= minimum)):
+            raise ConfigError(f"{section}.{name}={v!r}: must be a number "
+                              f"{'>' if strict else '>='} {minimum:g}")
 
 
 def parse_set(item: str) -> tuple[str, str, str]:

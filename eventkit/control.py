@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from eventkit.camera import bearing_rad
+from eventkit.config import check_numbers
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
 
@@ -136,16 +138,9 @@ class ControlConfig:
         if not (self.default_distance_m >= 0 and math.isfinite(self.default_distance_m)):
             raise ConfigError(
                 f"control.default_distance_m={self.default_distance_m!r}: must be >= 0, m")
-        for name in ("settle_s", "model_lag_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
-                                           and v >= 0):
-                raise ConfigError(f"control.{name}={v!r}: must be a number >= 0")
-        for name in ("period_s", "turn_rate_deg_s", "max_turn_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
-                                           and v > 0):
-                raise ConfigError(f"control.{name}={v!r}: must be a positive number")
+        check_numbers("control", self, ["settle_s", "model_lag_s"])
+        check_numbers("control", self, ["period_s", "turn_rate_deg_s", "max_turn_s"],
+                      strict=True)
         if self.rule not in RULES:
             raise ConfigError(f"control.rule={self.rule!r}: expected one of {RULES}")
         if not isinstance(self.yaw_compensation, bool):
@@ -174,10 +169,8 @@ def pole_offset_m(offset_px, distance_m, head_angle_rad=0.0, *, fov_deg: float =
     ...                        yaw_compensation=True)) < 1e-9)
     True
     """
-    half = width / 2
-    focal = half / math.tan(math.radians(fov_deg) / 2)
     d = np.asarray(distance_m, np.float64)
-    beta = np.arctan((np.asarray(offset_px, np.float64) - (width - 1) / 2) / focal)
+    beta = bearing_rad(offset_px, fov_deg=fov_deg, width=width)
     if not yaw_compensation:
         return d * np.tan(beta)
     head = np.asarray(head_angle_rad, np.float64)

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from eventkit.camera import bearing_rad
+from eventkit.config import check_numbers
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
 
@@ -80,12 +82,7 @@ class DepthConfig:
     before refitting (ours; a wrong pairing gives a wrong width)."""
 
     def __post_init__(self) -> None:
-        if isinstance(self.gate_frac, bool) or not (isinstance(self.gate_frac, int | float)
-                                                    and 0 <= self.gate_frac < math.inf):
-            raise ConfigError(f"depth.gate_frac={self.gate_frac!r}: must be a number >= 0")
-        if isinstance(self.recent_s, bool) or not (isinstance(self.recent_s, int | float)
-                                                   and 0 <= self.recent_s < math.inf):
-            raise ConfigError(f"depth.recent_s={self.recent_s!r}: must be a number >= 0, s")
+        check_numbers("depth", self, ["gate_frac", "recent_s"])
         for name in ("speed_m_s", "window_s", "outlier_px"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
@@ -230,18 +227,6 @@ def _wls(x, y, wt):
     b = (wt * (x - xm) * (y - ym)).sum() / sxx
     a = ym - b * xm
     return float(a), float(b)
-
-
-def bearing_rad(offset_px, *, fov_deg: float = 65.0, width: int = 128):
-    """Bearing of image column ``l`` from the optical axis, rad (+ right).
-
-    Examples
-    --------
-    >>> round(float(np.degrees(bearing_rad(127.5))), 9)   # 64 px right of the axis: the edge
-    32.5
-    """
-    focal = (width / 2) / math.tan(math.radians(fov_deg) / 2)
-    return np.arctan((np.asarray(offset_px, np.float64) - (width - 1) / 2) / focal)
 
 
 GATE_SAMPLES = 20

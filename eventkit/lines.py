@@ -3,7 +3,7 @@
 The spiking Hough network fires several spikes per image line and slot, spread over a few
 cells of (θ, ρ) by its ±3 inhibition window and by the line's motion. :func:`extract_lines`
 groups one polarity's spikes into lines with sub-pixel means and the statistics of their
-drift over the slot; the robust pole method (:mod:`eventkit.pole`) pairs such lines.
+drift over the slot; the robust pole method (:mod:`eventkit.pole_robust`) pairs them.
 :func:`cluster_lines` is the plain NumPy reference of the numba kernel that does the work.
 """
 
@@ -247,34 +247,38 @@ def merge_moving(lines: np.ndarray, *, max_dtheta_deg: float = 3.0, max_gap_px: 
     >>> m.size, float(m["rho"][0]), float(m["s_tr"][0] / m["s_tt"][0]) * 1e3
     (1, 45.0, 1.0)
     """
+    arr = lines
+    if np.count_nonzero(np.abs(_drift(arr)) >= min_speed_px_per_us) >= 2:
+        while (pair := _joinable(arr, max_dtheta_deg, max_gap_px,
+                                 min_speed_px_per_us)) is not None:
+            i, j = pair
+            out = arr.tolist()
+            out[i] = _pooled(arr[i], arr[j])
+            del out[j]
+            arr = np.array(out, LINE_DTYPE)
+    return arr[np.argsort(-arr["support"], kind="stable")]
+
+
+def _drift(lines: np.ndarray) -> np.ndarray:
+    """Each line's drift of ρ, px per µs (0 where its spikes share one time)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        v0 = np.where(lines["s_tt"] > 0, lines["s_tr"] / lines["s_tt"], 0.0)
-    if np.count_nonzero(np.abs(v0) >= min_speed_px_per_us) < 2:
-        return lines[np.argsort(-lines["support"], kind="stable")]  # nothing moves: no pieces
-    out = [tuple(row) for row in lines.tolist()]
-    joined = True
-    while joined and len(out) > 1:
-        joined = False
-        arr = np.array(out, LINE_DTYPE)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            v = np.where(arr["s_tt"] > 0, arr["s_tr"] / arr["s_tt"], 0.0)
-        for i in range(arr.size):
-            for j in range(i + 1, arr.size):
-                a, b = arr[i], arr[j]
-                if (abs(a["theta"] - b["theta"]) > max_dtheta_deg or v[i] * v[j] <= 0
-                        or min(abs(v[i]), abs(v[j])) < min_speed_px_per_us):
-                    continue
-                dt = b["t_mean"] - a["t_mean"]
-                dr = b["rho"] - a["rho"]
-                if abs(dr - v[i] * dt) <= max_gap_px and abs(dr - v[j] * dt) <= max_gap_px:
-                    out[i] = _pooled(a, b)
-                    del out[j]
-                    joined = True
-                    break
-            if joined:
-                break
-    merged = np.array(out, LINE_DTYPE)
-    return merged[np.argsort(-merged["support"], kind="stable")]
+        return np.where(lines["s_tt"] > 0, lines["s_tr"] / lines["s_tt"], 0.0)
+
+
+def _joinable(arr: np.ndarray, max_dtheta_deg, max_gap_px, min_speed_px_per_us):
+    """The first pair ``(i, j)``, ``i < j``, that :func:`merge_moving` joins, or None."""
+    v = _drift(arr)
+    for i in range(arr.size):
+        for j in range(i + 1, arr.size):
+            a, b = arr[i], arr[j]
+            if (abs(a["theta"] - b["theta"]) > max_dtheta_deg or v[i] * v[j] <= 0
+                    or min(abs(v[i]), abs(v[j])) < min_speed_px_per_us):
+                continue
+            dt = b["t_mean"] - a["t_mean"]
+            dr = b["rho"] - a["rho"]
+            if abs(dr - v[i] * dt) <= max_gap_px and abs(dr - v[j] * dt) <= max_gap_px:
+                return i, j
+    return None
 
 
 def _stats(theta, rho, t, w) -> tuple:

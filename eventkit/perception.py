@@ -152,8 +152,7 @@ class Perception:
         if self._control is not None:
             self._head.extend(head_t, head_angle)
             lag_us = int(round(self._control.config.model_lag_s * 1e6))
-            h = self._head if self._head.t.size else None
-            inputs = control_inputs(poles, depths, None if h is None else h.t,
-                                    None if h is None else h.angle, lag_us=lag_us)
+            inputs = control_inputs(poles, depths, self._head.t, self._head.angle,
+                                    lag_us=lag_us)
             out["control"] = self._control.process(inputs, until=until)
         return out

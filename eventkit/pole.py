@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eventkit.camera import Camera
+from eventkit.config import check_numbers
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
 from eventkit.lines import LINE_DTYPE, cluster_lines, extract_lines, line_column  # noqa: F401
@@ -119,19 +120,6 @@ class PoleConfig:
     """Robust: prior standard deviation of the pole's image speed, px/s, toward which the
     measured drift is shrunk when few spikes span little time (ours; the real pen sweeps
     reach ≈ 300 px/s, the simulated head yaw ≈ 100 px/s near the pole)."""
-    velocity_blend: float = 0.0
-    """Robust: the column velocity that moves a pair to the slot's end is this share of the
-    motion between the last two reports plus the rest of this slot's own drift (ours: the
-    network's spikes trail a fast edge, so the drift within one slot reads low; the motion
-    between slots lags half a slot at a reversal)."""
-    interior_ratio: float = 1.0
-    """Robust: a pair is refused if a near-parallel line between its edges has this share of
-    its support or more (ours; the paper's "no line between the two sides"); 1, the default,
-    disables it: the network's fans of lines and a near pole's shading put lines inside real
-    poles (measured: the paper cases' good rate drops by 1–4 points at 0.5)."""
-    interior_margin_px: float = 2.0
-    """Robust: lines within this of an edge do not count as inside, px (ours; the network
-    fires a fan of lines through each edge)."""
     merge_moving: bool = True
     """Robust: join the pieces of a fast-moving line that the cluster window cut apart
     (:func:`eventkit.lines.merge_moving`; ours: at 250 px/s an edge crosses 12 px in a slot,
@@ -152,8 +140,7 @@ class PoleConfig:
     def __post_init__(self) -> None:
         for name in ("slot_ms", "max_dtheta_deg", "min_width_px", "row", "max_tilt_deg",
                      "gate_column_px", "track_preference", "width_noise_px", "width_process",
-                     "single_edge_margin_px", "drift_prior_px_s", "velocity_blend",
-                     "interior_ratio", "interior_margin_px", "replace_ratio",
+                     "single_edge_margin_px", "drift_prior_px_s", "replace_ratio",
                      "refine_window_px"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float | np.number):
@@ -162,7 +149,7 @@ class PoleConfig:
                      "refine_events"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"pole.{name}={getattr(self, name)!r}: must be true or false")
-        _positive(self, "slot_ms")
+        check_numbers("pole", self, ["slot_ms"], strict=True)
         if round(self.slot_ms * 1000) < 1:
             raise ConfigError(f"pole.slot_ms={self.slot_ms!r}: must be at least 0.001 ms")
         if not (0 <= self.max_dtheta_deg < 90):
@@ -195,23 +182,12 @@ class PoleConfig:
             )
         if not (0 < self.max_tilt_deg <= 80):
             raise ConfigError(f"pole.max_tilt_deg={self.max_tilt_deg!r}: must lie in (0, 80]")
-        _positive(self, "gate_column_px")
-        _positive(self, "width_noise_px")
-        _positive(self, "width_process")
-        _positive(self, "drift_prior_px_s")
-        _positive(self, "refine_window_px")
-        if not (self.single_edge_margin_px >= 0 and math.isfinite(self.single_edge_margin_px)):
-            raise ConfigError(f"pole.single_edge_margin_px={self.single_edge_margin_px!r}: "
-                              "must be >= 0, px")
-        for name in ("velocity_blend", "interior_ratio", "replace_ratio"):
+        check_numbers("pole", self, ["gate_column_px", "width_noise_px", "width_process",
+                                     "drift_prior_px_s", "refine_window_px"], strict=True)
+        check_numbers("pole", self, ["single_edge_margin_px"])
+        for name in ("track_preference", "replace_ratio"):
             if not (0 <= getattr(self, name) <= 1):
                 raise ConfigError(f"pole.{name}={getattr(self, name)!r}: must lie in [0, 1]")
-        if not (self.interior_margin_px >= 0 and math.isfinite(self.interior_margin_px)):
-            raise ConfigError(f"pole.interior_margin_px={self.interior_margin_px!r}: "
-                              "must be >= 0, px")
-        if not (0 <= self.track_preference <= 1):
-            raise ConfigError(
-                f"pole.track_preference={self.track_preference!r}: must lie in [0, 1]")
 
     @property
     def width_limit_px(self) -> float:
@@ -228,12 +204,6 @@ class PoleConfig:
         """A config for ``camera``'s sensor size, the reference row at its centre row."""
         kwargs.setdefault("row", camera.height / 2)
         return cls(sensor_width=camera.width, sensor_height=camera.height, **kwargs)
-
-
-def _positive(cfg, name: str) -> None:
-    value = getattr(cfg, name)
-    if not (math.isfinite(value) and value > 0):
-        raise ConfigError(f"pole.{name}={value!r}: must be a positive number")
 
 
 def check_spikes(spikes: np.ndarray, where: str) -> None:

@@ -93,8 +93,15 @@ def new_track(slot: int, column: float, velocity: float, width: float,
     return Track(slot, column, velocity, np.array([width, 0.0]), cov)
 
 
+def _drift_prior(cfg: PoleConfig) -> float:
+    """The shrinkage term added to ``s_tt`` (µs²): a prior of ±``drift_prior_px_s`` on the
+    drift against a spike scatter of :data:`SPIKE_RHO_SD_PX`, so that a short burst of
+    spikes does not extrapolate far."""
+    return (SPIKE_RHO_SD_PX / (cfg.drift_prior_px_s * 1e-6)) ** 2
+
+
 def pair_candidates(lp: np.ndarray, lm: np.ndarray, cfg: PoleConfig) -> np.ndarray:
-    """Every admissible pairing of an ON line with an OFF line, as an (M, 7) array.
+    """Every admissible pairing of an ON line with an OFF line, as an (M, 9) array.
 
     Columns as :data:`CAND_FIELDS`.
     """
@@ -109,11 +116,7 @@ def pair_candidates(lp: np.ndarray, lm: np.ndarray, cfg: PoleConfig) -> np.ndarr
     beta = np.zeros(shape)
     if cfg.drift_correction:
         # one drift of rho for both edges, pooled from their spikes (px per µs)
-        # shrunk toward 0 by a prior of ±drift_prior_px_s against a spike scatter of
-        # SPIKE_RHO_SD_PX, so that a short burst of spikes does not extrapolate far
-        stt = a["s_tt"] + b["s_tt"]
-        prior = (SPIKE_RHO_SD_PX / (cfg.drift_prior_px_s * 1e-6)) ** 2
-        beta = (a["s_tr"] + b["s_tr"]) / (stt + prior)
+        beta = (a["s_tr"] + b["s_tr"]) / (a["s_tt"] + b["s_tt"] + _drift_prior(cfg))
         ra = ra + beta * (tmid - a["t_mean"])
         rb = rb + beta * (tmid - b["t_mean"])
     ca = line_column(np.broadcast_to(a["theta"], shape), ra, cfg.row)
@@ -129,26 +132,9 @@ def pair_candidates(lp: np.ndarray, lm: np.ndarray, cfg: PoleConfig) -> np.ndarr
           & (width >= cfg.min_width_px) & (width <= cfg.width_limit_px)
           & (col >= 0) & (col <= cfg.sensor_width - 1))
     sup = np.broadcast_to(np.minimum(a["support"], b["support"]), shape)
-    if cfg.interior_ratio < 1:
-        ok &= _interior_support(lp, lm, ca, cb, tc, cfg) < cfg.interior_ratio * sup
     tot = np.broadcast_to(a["support"] + b["support"], shape)
     return np.stack([tc[ok], width[ok], end[ok], sup[ok], tot[ok], tmid[ok], vel[ok], ca[ok],
                      cb[ok]], axis=1)
-
-
-def _interior_support(lp, lm, ca, cb, tc, cfg: PoleConfig) -> np.ndarray:
-    """Per pair, the largest support of another near-parallel line between its edges.
-
-    A pole is textureless (the paper's third condition): a strong line inside a pair means
-    the pair spans something else, e.g. a pole's edge and a wall's corner far apart.
-    """
-    lines = np.concatenate([lp, lm])
-    cols = line_column(lines["theta"], lines["rho"], cfg.row)
-    lo = np.minimum(ca, cb)[..., None] + cfg.interior_margin_px
-    hi = np.maximum(ca, cb)[..., None] - cfg.interior_margin_px
-    inside = ((cols > lo) & (cols < hi)
-              & (np.abs(lines["theta"] - tc[..., None]) <= cfg.max_dtheta_deg))
-    return np.where(inside, lines["support"], 0.0).max(axis=-1)
 
 
 def _strongest(c: np.ndarray, idx: np.ndarray | None = None) -> int:
@@ -176,10 +162,8 @@ def _update_width(track: Track, slot: int, width: float, cfg: PoleConfig):
 
 
 def _line_velocity(line, cfg: PoleConfig) -> float:
-    if not cfg.drift_correction:
-        return 0.0
-    prior = (SPIKE_RHO_SD_PX / (cfg.drift_prior_px_s * 1e-6)) ** 2
-    return float(line["s_tr"] / (line["s_tt"] + prior)
+    """One line's shrunk drift as a column velocity, px per slot."""
+    return float(line["s_tr"] / (line["s_tt"] + _drift_prior(cfg))
                  / math.sin(math.radians(line["theta"])) * cfg.slot_us)
 
 
@@ -188,7 +172,7 @@ def _single_edge(lines: np.ndarray, track: Track, slot: int, cfg: PoleConfig):
 
     Returns (theta, width, column, velocity, support).
     """
-    pred, x, _ = track.predict(slot, cfg)
+    pred = track.predict(slot, cfg)[0]
     half = float(track.width[0]) / 2
     left, right = pred - half, pred + half
     last = cfg.sensor_width - 1
@@ -301,12 +285,10 @@ def _report_pair(c: np.ndarray, track: Track | None, slot: int, cfg: PoleConfig)
     col_mid = float(c[_COL]) - (vel * (cfg.slot_us - t_mid) / cfg.slot_us
                                 if cfg.column_at_slot_end else 0.0)
     mid = (col_mid, slot * cfg.slot_us + t_mid)
-    if track is not None and slot - track.slot <= 2 and math.isfinite(track.mid[0]):
-        between = (col_mid - track.mid[0]) / (mid[1] - track.mid[1]) * cfg.slot_us
-        vel = between if not cfg.drift_correction else (
-            cfg.velocity_blend * between + (1 - cfg.velocity_blend) * vel)
-    elif not cfg.drift_correction:
-        vel = 0.0
+    if not cfg.drift_correction:  # no measured drift: the motion between the last reports
+        recent = track is not None and slot - track.slot <= 2 and math.isfinite(track.mid[0])
+        vel = ((col_mid - track.mid[0]) / (mid[1] - track.mid[1]) * cfg.slot_us if recent
+               else 0.0)
     col = col_mid + (vel * (cfg.slot_us - t_mid) / cfg.slot_us
                      if cfg.column_at_slot_end else 0.0)
     if track is None:
