@@ -8,14 +8,22 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_DATA = Path(os.environ.get("EVENTKIT_SHARED_DATA", ROOT.parent / "shared" / "data"))
+SHARED_DATA = Path(os.environ.get("EVENTKIT_TEST_DATA")
+                   or os.environ.get("EVENTKIT_SHARED_DATA")
+                   or ROOT.parent / "shared" / "data")
+"""The real recordings: ``$EVENTKIT_TEST_DATA`` (older name ``$EVENTKIT_SHARED_DATA``),
+by default ``../shared/data`` beside the checkout."""
 
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
-    """The folder of real recordings (``../shared/data`` beside the checkout)."""
+    """The folder of real recordings. Without it the tests that need it skip, with the
+    reason, unless ``EVENTKIT_REQUIRE_DATA=1`` (as CI sets), where they fail."""
     if not SHARED_DATA.is_dir():
-        pytest.fail(f"real recordings not found at {SHARED_DATA}; set EVENTKIT_SHARED_DATA")
+        why = f"real recordings not found at {SHARED_DATA}; set EVENTKIT_TEST_DATA"
+        if os.environ.get("EVENTKIT_REQUIRE_DATA") == "1":
+            pytest.fail(why)
+        pytest.skip(why)
     return SHARED_DATA
 
 
