@@ -109,42 +109,58 @@ def _cluster_kernel(theta, rho, wt, rt, rr, min_support, max_lines):
     n = theta.size
     labels = np.full(n, -1, np.int64)
     r0 = rho.min()
-    n0, n1 = 180, rho.max() - r0 + 1
+    n1 = rho.max() - r0 + 1
+    # only the rows within rt of a spike's angle can hold a non-zero window sum
+    a_lo = max(theta.min() - rt, 0)
+    n0 = min(theta.max() + rt + 1, 180) - a_lo
     h = np.zeros((n0, n1))
     for i in range(n):
-        h[theta[i], rho[i] - r0] += wt[i]
+        h[theta[i] - a_lo, rho[i] - r0] += wt[i]
     # integral image, then window sums: exact for integer weights, like the reference's
     c = np.zeros((n0 + 1, n1 + 1))
     for a in range(n0):
         for b in range(n1):
             c[a + 1, b + 1] = h[a, b] + c[a, b + 1] + c[a + 1, b] - c[a, b]
     box = np.empty((n0, n1))
+    row_best = np.empty(n0)
+    row_arg = np.empty(n0, np.int64)
     for a in range(n0):
         a0, a1 = max(a - rt, 0), min(a + rt + 1, n0)
         for b in range(n1):
             b0, b1 = max(b - rr, 0), min(b + rr + 1, n1)
             box[a, b] = c[a1, b1] - c[a0, b1] - c[a1, b0] + c[a0, b0]
+        _row_max(box, a, row_best, row_arg)
     for line in range(max_lines):
-        best, tk, rk = -np.inf, 0, 0
+        best, tk = -np.inf, 0
         for a in range(n0):  # first maximum in row-major order, as np.argmax
-            for b in range(n1):
-                if box[a, b] > best:
-                    best, tk, rk = box[a, b], a, b
+            if row_best[a] > best:
+                best, tk = row_best[a], a
         if best < min_support:
             break
+        rk = row_arg[tk]
         found = False
         for i in range(n):
-            if (labels[i] < 0 and abs(theta[i] - tk) <= rt
+            if (labels[i] < 0 and abs(theta[i] - a_lo - tk) <= rt
                     and abs(rho[i] - r0 - rk) <= rr):
                 labels[i] = line
-                h[theta[i], rho[i] - r0] -= wt[i]
+                h[theta[i] - a_lo, rho[i] - r0] -= wt[i]
                 found = True
         if not found:
             break
         for a in range(max(tk - 2 * rt, 0), min(tk + 2 * rt + 1, n0)):
             for b in range(max(rk - 2 * rr, 0), min(rk + 2 * rr + 1, n1)):
                 _box_cell(h, box, a, b, rt, rr)
+            _row_max(box, a, row_best, row_arg)
     return labels
+
+
+@numba.njit(cache=True)
+def _row_max(box, a, row_best, row_arg):
+    best, arg = -np.inf, 0
+    for b in range(box.shape[1]):
+        if box[a, b] > best:
+            best, arg = box[a, b], b
+    row_best[a], row_arg[a] = best, arg
 
 
 @numba.njit(cache=True)

@@ -230,8 +230,43 @@ def _theta_ranges(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+# A per-pixel table of neuron indices saves the index arithmetic (a quarter of the kernel's
+# time) but costs 2 bytes per pixel and angle; sensors whose table would exceed this compute
+# the indices per event instead.
+_TABLE_MAX_BYTES = 64 * 2**20
+
+
 @numba.njit(cache=True, nogil=True)
-def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, width,
+def _index_table_kernel(width, height, sin_t, cos_t):
+    """Flat neuron index of every padded angle of every pixel (the dummy where rho is invalid).
+
+    Row ``y * width + x``, column ``j``: the same expression as the kernel's step (1).
+    """
+    nbuf = sin_t.shape[0]
+    table = np.full((width * height, nbuf), _DUMMY, np.uint16)
+    for yy in range(height):
+        for xx in range(width):
+            xf = np.float64(xx)
+            yf = np.float64(yy)
+            for j in range(nbuf):
+                u = xf * sin_t[j] + yf * cos_t[j] + 0.5
+                if u >= 1.0 and u < N_RHO + 1.0:
+                    table[yy * width + xx, j] = j * N_RHO + np.int32(u) - 1
+    return table
+
+
+@functools.lru_cache(maxsize=2)
+def _index_table(width: int, height: int) -> np.ndarray:
+    """:func:`_index_table_kernel` for a sensor, or an empty table where it is too large."""
+    if width * height * _SIN_K.size * 2 > _TABLE_MAX_BYTES:
+        return np.empty((0, 0), np.uint16)
+    table = _index_table_kernel(width, height, _SIN_K, _COS_K)
+    table.flags.writeable = False
+    return table
+
+
+@numba.njit(cache=True, nogil=True)
+def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, table, width,
                   sin_t, cos_t, t_base, max_dt, input_units, leak_units, threshold_units,
                   inhibition, refractory_us, out_t, out_theta, out_rho, out_pol):
     """Run events ``start..`` through the network.
@@ -251,6 +286,7 @@ def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, widt
     n = t.shape[0]
     cap = out_t.shape[0]
     nbuf = sin_t.shape[0]
+    use_table = table.shape[0] > 0
     idx = np.empty(nbuf, np.uint32)
     wl = np.empty(nbuf, np.int32)
     nw = np.empty(nbuf, np.int32)
@@ -279,12 +315,17 @@ def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, widt
         xf = np.float64(xi)
         yf = np.float64(yi)
         # (1) rho = floor(u) is valid iff 1 <= u < 181, and then floor(u) == int(u).
-        for q in range(m):
-            j = lo + q
-            u = xf * sin_t[j] + yf * cos_t[j] + 0.5
-            ok = (u >= 1.0) & (u < N_RHO + 1.0)
-            r = np.int32(u)
-            idx[q] = j * N_RHO + r - 1 if ok else _DUMMY
+        if use_table:
+            row = table[pix]
+            for q in range(m):
+                idx[q] = row[lo + q]
+        else:
+            for q in range(m):
+                j = lo + q
+                u = xf * sin_t[j] + yf * cos_t[j] + 0.5
+                ok = (u >= 1.0) & (u < N_RHO + 1.0)
+                r = np.int32(u)
+                idx[q] = j * N_RHO + r - 1 if ok else _DUMMY
         if use_refr:
             # A neuron in its refractory period has v = 0 and ignores its input: leaving it
             # alone is the same, so its input goes to the dummy cell.
@@ -414,7 +455,8 @@ class HoughSNN:
     picklable :class:`SNNState` in ``self.state``. Spikes come in event order, and within one
     event in order of ``theta``. Besides the state, the kernel reads two constant tables: the
     sin/cos of each angle and, per pixel, the range of angles whose rho lies in 1..180
-    (2 bytes per pixel), see :attr:`table_nbytes`.
+    (2 bytes per pixel) and the neuron index of each angle (2 bytes per pixel and angle,
+    where that stays below 64 MiB), see :attr:`table_nbytes`.
 
     Examples
     --------
@@ -458,9 +500,11 @@ class HoughSNN:
 
     @property
     def table_nbytes(self) -> int:
-        """Bytes of the constant tables the kernel reads: sin/cos and per-pixel angle ranges."""
+        """Bytes of the constant tables the kernel reads: sin/cos, per-pixel angle ranges and
+        (on sensors up to about 170,000 px) the per-pixel neuron indices."""
         lo, hi = _theta_ranges(self.width, self.height)
-        return int(_SIN_K.nbytes + _COS_K.nbytes + lo.nbytes + hi.nbytes)
+        table = _index_table(self.width, self.height)
+        return int(_SIN_K.nbytes + _COS_K.nbytes + lo.nbytes + hi.nbytes + table.nbytes)
 
     def process(self, events: np.ndarray) -> np.ndarray:
         """Feed one chunk of events; return the spikes it caused.
@@ -495,6 +539,7 @@ class HoughSNN:
         t_base = int(t[0]) if st.t_base is None else st.t_base
         scale, leak, thr = self._units
         lo, hi = _theta_ranges(self.width, self.height)
+        table = _index_table(self.width, self.height)
         max_dt = (_REBASE - 1) // leak if leak > 0 else np.iinfo(np.int64).max
         use_refr = self.config.refractory_us > 0
         cap = max(N_THETA, min(n * N_THETA, 1 << 16))
@@ -507,7 +552,7 @@ class HoughSNN:
         while start < n:
             start, k, t_base = _hough_kernel(
                 t, ev["x"], ev["y"], ev["p"], start, st.w, st.refractory_until, use_refr,
-                lo, hi, self.width, _SIN_K, _COS_K, t_base, max_dt, scale, leak, thr,
+                lo, hi, table, self.width, _SIN_K, _COS_K, t_base, max_dt, scale, leak, thr,
                 self.config.inhibition, self.config.refractory_us,
                 out_t, out_theta, out_rho, out_pol,
             )

@@ -363,15 +363,20 @@ def test_real_pen_sweep(shared_data):
     assert np.median(err) <= 3.0
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(12))
 def test_cluster_kernel_equals_the_numpy_reference(seed):
-    """The numba clustering gives the reference's labels, line for line, on random slots."""
+    """The numba clustering gives the reference's labels, line for line, on random slots:
+    spikes at every angle, and spikes in a narrow band of angles (the kernel then works on
+    those rows only), at the ends of the angle range too."""
     from eventkit.lines import _cluster_kernel, cluster_lines
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 400))
+    bands = {10: (0, 5), 11: (175, 180)}
+    lo, hi = (0, 180) if seed < 6 else bands.get(seed, sorted(rng.integers(0, 180, 2)))
+    hi = max(hi, lo + 1)
     # a few dense lines plus scattered spikes, integer weights (spikes 1, frame votes > 1)
-    theta = np.concatenate([rng.integers(0, 180, n), np.full(n // 2, rng.integers(0, 180))])
+    theta = np.concatenate([rng.integers(lo, hi, n), np.full(n // 2, rng.integers(lo, hi))])
     rho = np.concatenate([rng.integers(1, 181, n), np.full(n // 2, rng.integers(1, 181))])
     weight = rng.integers(1, 4 if seed % 2 else 2, theta.size).astype(np.float64)
     for rt, rr, support, lines in ((3, 3, 2.0, 8), (1, 2, 3.0, 16), (0, 0, 1.0, 4)):

@@ -315,7 +315,10 @@ def test_memory():
     snn = HoughSNN()
     assert snn.state_nbytes == (180 * 180 + 1) * 4  # 130 kB of int32 potentials
     assert HoughSNN(SNNConfig(refractory_us=5)).state_nbytes == (180 * 180 + 1) * 12
-    assert snn.table_nbytes < 40_000  # sin/cos and 2 bytes per pixel of a 128x128 sensor
+    # sin/cos, 2 bytes per pixel of angle ranges, 2 bytes per pixel and padded angle of indices
+    assert snn.table_nbytes == 2 * 196 * 8 + 128 * 128 * 2 + 128 * 128 * 196 * 2
+    # a sensor whose index table would pass 64 MiB computes the indices per event instead
+    assert HoughSNN(width=640, height=480).table_nbytes == 2 * 196 * 8 + 640 * 480 * 2
 
 
 def test_finish_and_empty_chunks():
@@ -419,3 +422,30 @@ def test_theta_ranges_cover_every_valid_angle(width, height):
     assert not (valid & ~inside).any()
     first = np.where(valid.any(1), valid.argmax(1), 0)
     assert (lo == first).all()
+
+
+def test_index_table_holds_the_neuron_of_every_valid_angle():
+    table = snn_mod._index_table(128, 128)
+    yy, xx = np.mgrid[0:128, 0:128]
+    th = np.arange(180)
+    u = (xx.reshape(-1, 1).astype(float) * np.sin(np.deg2rad(th))
+         + yy.reshape(-1, 1).astype(float) * np.cos(np.deg2rad(th)) + 0.5)
+    valid = (u >= 1) & (u < 181)
+    expected = np.where(valid, th * 180 + np.floor(u).astype(int) - 1, 180 * 180)
+    np.testing.assert_array_equal(table[:, :180], expected)
+    assert (table[:, 180:] == 180 * 180).all()  # the padding angles excite nothing
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_kernel_without_the_index_table_matches_the_reference(name, monkeypatch):
+    """Large sensors compute the indices per event: same spikes as the reference."""
+    monkeypatch.setattr(snn_mod, "_TABLE_MAX_BYTES", 0)
+    snn_mod._index_table.cache_clear()
+    try:
+        make, cfg = CASES[name]
+        events = make()
+        snn = HoughSNN(cfg)
+        assert snn.table_nbytes < 40_000
+        assert snn.process(events).tobytes() == reference_hough(events, cfg).tobytes()
+    finally:
+        snn_mod._index_table.cache_clear()
