@@ -70,6 +70,12 @@ class ControlConfig:
     """Timed rule: after a turn, measurements count only once the robot has crawled straight
     this long, s (ours: the body takes ≈ 3 s to straighten, after which the head's mean
     heading needs a full gait period, 3.1 s, to be valid again)."""
+    average_periods: int = 2
+    """Timed rule: the offset decided on is the mean over this many gait periods, sliding
+    (ours). The compensated offset still wanders by 0.04–0.09 m; a turn is started the first
+    time the mean passes the dead band, so a one-period mean turned on its noise peaks:
+    8 switches in paper case 2 where the pole needed 2; over two periods, 4 and 6
+    (cases 1, 2). A turn's start waits 3 s longer for it."""
     turn_rate_deg_s: float = 2.7
     """Timed rule: how fast a turn command rotates the robot, deg/s (the recorder sets it
     from its calibration's turning crawl)."""
@@ -139,6 +145,11 @@ class ControlConfig:
             raise ConfigError(
                 f"control.default_distance_m={self.default_distance_m!r}: must be >= 0, m")
         check_numbers("control", self, ["settle_s", "model_lag_s"])
+        if (isinstance(self.average_periods, bool)
+                or not isinstance(self.average_periods, int | np.integer)
+                or self.average_periods < 1):
+            raise ConfigError(f"control.average_periods={self.average_periods!r}: must be an "
+                              "integer >= 1")
         check_numbers("control", self, ["period_s", "turn_rate_deg_s", "max_turn_s"],
                       strict=True)
         if self.rule not in RULES:
@@ -436,7 +447,7 @@ class Controller:
             return st.command  # _end_turn has ended it if its time is up
         if (t - st.straight_since) * 1e-6 < cfg.settle_s:
             return 0
-        period_us = cfg.period_s * 1e6
+        period_us = cfg.period_s * 1e6 * cfg.average_periods
         st.samples = [s for s in st.samples if s[0] > t - period_us] + [(t, offset, distance)]
         if (t - st.samples[0][0]) < 0.8 * period_us:
             return 0

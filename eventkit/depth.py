@@ -11,7 +11,7 @@ at a known speed ``v``, ``d(t) = d₀ − v·t``, so
   ``d_i = f·W·α = −v·α/β``: the speed times the time left until ``1/w`` would reach zero.
 
 Neither needs ``f`` or ``W``; both need the speed, which comes from the robot's own gait
-calibration (DESIGN.md), not from ground truth.
+calibration (docs/design.md), not from ground truth.
 """
 
 from __future__ import annotations
@@ -63,15 +63,25 @@ class DepthConfig:
     of the last 20 is refused as a wrong pairing (ours; a real pole's corrected width changes
     by under 3 % in a second; measured, 10 % of the near-range widths of paper case 2 are a
     pole's edge paired with something else). 0 disables."""
+    period_s: float = 0.0
+    """Robust: the gait's period, s, whose first two harmonics the width fit models (ours;
+    :func:`robust_fit`). The recorder sets it from its gait calibration unless
+    ``--set depth.period_s=...`` says otherwise; 0 (a recording without a gait) fits the
+    line alone."""
+    settle_s: float = 0.0
+    """Robust: detections within this many seconds of the first one stay out of the fit
+    (ours). The recorder sets it to one gait period from its calibration: in the gait's
+    first period the head gains only 0.06–0.1 m of the 0.12–0.16 m that the steady speed
+    predicts (paper cases), so that a fit over it takes the slow start for a far pole."""
     fov_deg: float = 65.0
     """Horizontal field of view, deg (for the bearing; the camera's)."""
     sensor_width: int = 128
     """Sensor width, px (for the bearing; the optical axis at ``(width − 1)/2``)."""
     spacing: int = 10
     """Eq. 4: detections between the two compared (paper, Sect. 5: "the interval is 10")."""
-    window_s: float = 10.0
+    window_s: float = 20.0
     """Robust: length of the sliding window, s (ours; at 2.5 m the width grows by only
-    ≈ 0.08 px/s, so the slope needs seconds of data; DESIGN.md, "Depth resolution")."""
+    ≈ 0.08 px/s, so the slope needs seconds of data; docs/algorithms.md, "Depth")."""
     min_points: int = 20
     """Robust: fewest detections in the window for an estimate (ours)."""
     min_span_s: float = 4.0
@@ -82,7 +92,7 @@ class DepthConfig:
     before refitting (ours; a wrong pairing gives a wrong width)."""
 
     def __post_init__(self) -> None:
-        check_numbers("depth", self, ["gate_frac", "recent_s"])
+        check_numbers("depth", self, ["gate_frac", "recent_s", "period_s", "settle_s"])
         for name in ("speed_m_s", "window_s", "outlier_px"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
@@ -177,8 +187,13 @@ def robust_distance(t_us, w, speed_m_s, *, outlier_px=3.0):
     return d if math.isfinite(d) else math.nan
 
 
-def robust_fit(t_us, w, *, outlier_px=3.0):
+def robust_fit(t_us, w, *, outlier_px=3.0, period_s=0.0):
     """The weighted line ``1/w = α + β·(t − t_last)`` (t in s) with outliers refused.
+
+    With ``period_s > 0`` the fit also holds the gait's first two harmonics,
+    ``+ Σ_k a_k·sin(kωt) + b_k·cos(kωt)``, ``ω = 2π/period_s``, ``k = 1, 2``, so that the
+    width's swing with the gait does not leak into the slope of a window that is not a
+    whole number of periods long; ``α`` is then the line's value, the swing left out.
 
     Returns
     -------
@@ -189,44 +204,65 @@ def robust_fit(t_us, w, *, outlier_px=3.0):
     t = np.asarray(t_us, np.float64)
     w = np.asarray(w, np.float64)
     keep = np.isfinite(w) & (w > 0)
-    if keep.sum() < 3:
-        return None
     x = (t - t[-1]) * 1e-6
+    harmonics = _harmonics(x, period_s)
+    if keep.sum() < 3 + harmonics.shape[1]:
+        return None
     for it in range(2):
-        ab = _wls(x[keep], 1.0 / w[keep], w[keep] ** 4)
+        ab = _wls(x[keep], 1.0 / w[keep], w[keep] ** 4, harmonics[keep])
         if ab is None:
             return None
         if it == 1:
             break
         # residuals in px: the fitted width against the measured one
         with np.errstate(divide="ignore", invalid="ignore"):
-            fit_w = 1.0 / (ab[0] + ab[1] * x)
+            fit_w = 1.0 / (ab[0] + ab[1] * x + harmonics @ ab[2:])
             resid = np.where(keep & np.isfinite(fit_w) & (fit_w > 0), w - fit_w, np.inf)
         finite = np.isfinite(resid)
         scale = max(1.4826 * float(np.median(np.abs(resid[finite]))), 0.1) if finite.any() \
             else 0.1
         keep = np.abs(resid) <= outlier_px * scale
-        if keep.sum() < 3:
+        if keep.sum() < 3 + harmonics.shape[1]:
             return None
-    alpha, beta = ab
+    alpha, beta = float(ab[0]), float(ab[1])
     if not (beta < 0 and alpha > 0):
         return None
     return alpha, beta, keep
 
 
-def _wls(x, y, wt):
-    """Weighted least squares of ``y = a + b·x``; None if degenerate."""
+def _harmonics(x, period_s: float) -> np.ndarray:
+    """Columns ``sin(kωx), cos(kωx)``, k = 1, 2, of the gait (none without a period)."""
+    if not period_s > 0:
+        return np.empty((x.size, 0))
+    wx = 2 * math.pi / period_s * x
+    return np.stack([np.sin(wx), np.cos(wx), np.sin(2 * wx), np.cos(2 * wx)], axis=1)
+
+
+def _wls(x, y, wt, extra=None):
+    """Weighted least squares of ``y = a + b·x (+ extra @ c)``: ``[a, b, *c]``, or None if
+    degenerate."""
     sw = wt.sum()
     if not sw > 0:
         return None
     xm = (wt * x).sum() / sw
-    ym = (wt * y).sum() / sw
-    sxx = (wt * (x - xm) ** 2).sum()
-    if not sxx > 0:
+    if extra is None or extra.shape[1] == 0:
+        ym = (wt * y).sum() / sw
+        sxx = (wt * (x - xm) ** 2).sum()
+        if not sxx > 0:
+            return None
+        b = (wt * (x - xm) * (y - ym)).sum() / sxx
+        return np.array([ym - b * xm, b])
+    # normal equations (6 x 6; centred time keeps them well conditioned)
+    a = np.column_stack([np.ones_like(x), x - xm, extra])
+    aw = a * wt[:, None]
+    try:
+        sol = np.linalg.solve(aw.T @ a, aw.T @ y)
+    except np.linalg.LinAlgError:
         return None
-    b = (wt * (x - xm) * (y - ym)).sum() / sxx
-    a = ym - b * xm
-    return float(a), float(b)
+    if not np.all(np.isfinite(sol)):
+        return None
+    sol[0] -= sol[1] * xm
+    return sol
 
 
 GATE_SAMPLES = 20
@@ -249,6 +285,8 @@ class DepthState:
     """The last :data:`GATE_SAMPLES` corrected widths reported, accepted or not, px."""
     last_t: int | None = None
     """Time of the last detection, µs."""
+    first_t: int | None = None
+    """Time of the first measured detection, µs (for :attr:`DepthConfig.settle_s`)."""
     fit: tuple | None = None
     """The last robust fit: (time µs, distance along the line of sight m, approach speed
     m/s), for detections that bring no width (one edge in view)."""
@@ -268,7 +306,8 @@ class DepthEstimator:
     detections spanning ``min_span_s``. Elsewhere the fields are NaN, never inf. A detection
     made from one edge (``edges = 1``: its width is the track's, not a measurement) enters
     neither estimator: Eq. 4 gives NaN there and the robust estimate is the last fit carried
-    forward at the approach speed.
+    forward at the approach speed; so is a pole predicted by the detector's track with no
+    edge seen (``edges = 0``).
 
     Examples
     --------
@@ -322,7 +361,7 @@ class DepthEstimator:
         edges = poles["edges"] if "edges" in names else np.full(poles.size, 2)
         for n, (t, w, p, e) in enumerate(zip(poles["t"].tolist(), poles["width"].tolist(),
                                              phi.tolist(), edges.tolist(), strict=True)):
-            if e == 1 or not math.isfinite(p):
+            if e != 2 or not math.isfinite(p):
                 out[n] = (t, math.nan, self._carried(t, p))
             else:
                 out[n] = (t, *self._measured(t, w, p))
@@ -350,8 +389,11 @@ class DepthEstimator:
             d_paper = float(paper_distance(t, w, st.t[-1 - cfg.spacing],
                                            st.w[-1 - cfg.spacing], cfg.speed_m_s))
         st.count += 1
+        if st.first_t is None:
+            st.first_t = t
+        start = max(t - window_us, st.first_t + cfg.settle_s * 1e6 - 1)
         i0 = 0
-        while st.t[i0] <= t - window_us:
+        while i0 < len(st.t) - 1 and st.t[i0] <= start:
             i0 += 1
         if not (len(st.t) - i0 >= cfg.min_points and (t - st.t[i0]) * 1e-6 >= cfg.min_span_s):
             return d_paper, math.nan
@@ -359,7 +401,7 @@ class DepthEstimator:
         speed = cfg.speed_m_s * math.cos(float(np.mean(phis)))  # along the line of sight
         widths = np.array(st.w[i0:]) * np.cos(phis) ** 2       # fW / D: no swing left
         ts = np.array(st.t[i0:])
-        fit = robust_fit(ts, widths, outlier_px=cfg.outlier_px)
+        fit = robust_fit(ts, widths, outlier_px=cfg.outlier_px, period_s=cfg.period_s)
         if fit is None:
             return d_paper, math.nan
         alpha, beta, keep = fit

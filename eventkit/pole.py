@@ -44,7 +44,8 @@ deg (float32, Hough angle of the centre line, 90 = vertical), ``width`` px (floa
 between the two edges, perpendicular to them), ``offset`` px (float32, ``l``: the centre
 line's column at the reference row, from the left edge), ``edges`` (uint8: 2 when both edges
 were measured in the slot; 1 when only one was in view and ``width`` is the track's, the
-robust method's one-edge mode)."""
+robust method's one-edge mode; 0 when neither was seen and the robust method's track
+predicted the pole, see :attr:`PoleConfig.coast_slots`)."""
 
 METHODS = ("paper", "robust")
 
@@ -65,9 +66,9 @@ class PoleConfig:
     """Time slot, ms (paper, Sect. 6: one V-REP simulation step of 50 ms)."""
     max_dtheta_deg: float = 5.0
     """Largest angle difference of the two edges, deg (paper, Sect. 4.2: "parallel or the
-    difference of the angle is tiny"; DESIGN.md fixes 5°)."""
+    difference of the angle is tiny"; we fix 5°, docs/design.md)."""
     min_width_px: float = 2.0
-    """Smallest accepted width, px (DESIGN.md: default 2 px; the paper says only "minimum")."""
+    """Smallest accepted width, px (ours: default 2 px; the paper says only "minimum")."""
     method: str = "robust"
     """``"paper"`` (Algorithm 2 as worded) or ``"robust"`` (ours); robust is the default
     because it measured better on synthetic and real data (docs/algorithms.md)."""
@@ -113,6 +114,13 @@ class PoleConfig:
     single_edge: bool = True
     """Robust: report the pole from one edge and the track's width (``edges = 1``) when the
     other edge is out of view (ours)."""
+    coast_slots: int = 2
+    """Robust: a track that has reported at least ``COAST_MIN_HITS`` pairs is reported from
+    its prediction (``edges = 0``) for up to this many slots in which neither a consistent
+    pair nor a visible edge is seen, while both predicted edges lie in view (ours; where the
+    head's swing turns, the pole stands still in the image and sends too few events for a
+    line: 55 of case 1's 111 missed slots; the prediction's error one slot into such a
+    pause is a fraction of a px). 0 disables."""
     single_edge_margin_px: float = 8.0
     """Robust: the track must place the other edge at least this far outside the sensor
     for the one-edge mode, px (ours)."""
@@ -120,6 +128,13 @@ class PoleConfig:
     """Robust: prior standard deviation of the pole's image speed, px/s, toward which the
     measured drift is shrunk when few spikes span little time (ours; the real pen sweeps
     reach ≈ 300 px/s, the simulated head yaw ≈ 100 px/s near the pole)."""
+    max_accel_px_s2: float = 1500.0
+    """Robust: a continuing track's reported drift stays within this acceleration of its
+    last velocity, px/s² (ours; where a sweep reverses, a slot holds a handful of spikes per
+    line whose ±3 px scatter can measure thousands of px/s: on the synthetic sine sweeps,
+    13 % of moving slots were then 3–23 px off. A hand-held pen reaching 300 px/s in 0.3 s
+    accelerates at ≈ 1000–1600 px/s²; 800 lags such sweeps, 1500 keeps them, measured in
+    ``pipelines.pole_comparison``)."""
     merge_moving: bool = True
     """Robust: join the pieces of a fast-moving line that the cluster window cut apart
     (:func:`eventkit.lines.merge_moving`; ours: at 250 px/s an edge crosses 12 px in a slot,
@@ -129,6 +144,11 @@ class PoleConfig:
     them (:func:`eventkit.pole_refine.refine_pair`; ours)."""
     refine_window_px: float = 2.5
     """Robust: events within this of an edge's predicted column count for its fit, px."""
+    refine_inner_frac: float = 0.25
+    """Robust: the width's final fit takes each edge's events up to this share of the width
+    inside the pole (ours; measured on paper case 1's recording, median width error at
+    2–2.5 m: −0.41 px with the symmetric window, −0.10 px with 0.25, 0.15 overshoots on
+    synthetic edges that have no face events)."""
     refine_min_events: int = 10
     """Robust: fewest events per edge for the refit; fewer keep the network's edges."""
     drift_correction: bool = True
@@ -141,7 +161,8 @@ class PoleConfig:
         for name in ("slot_ms", "max_dtheta_deg", "min_width_px", "row", "max_tilt_deg",
                      "gate_column_px", "track_preference", "width_noise_px", "width_process",
                      "single_edge_margin_px", "drift_prior_px_s", "replace_ratio",
-                     "refine_window_px"):
+                     "max_accel_px_s2",
+                     "refine_window_px", "refine_inner_frac"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float | np.number):
                 raise ConfigError(f"pole.{name}={value!r}: must be a number")
@@ -167,7 +188,7 @@ class PoleConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ConfigError(f"pole.{name}={value!r}: must be an integer >= 1")
-        for name in ("cluster_dtheta_deg", "cluster_drho_px"):
+        for name in ("cluster_dtheta_deg", "cluster_drho_px", "coast_slots"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
                 raise ConfigError(f"pole.{name}={value!r}: must be an integer >= 0")
@@ -183,8 +204,9 @@ class PoleConfig:
         if not (0 < self.max_tilt_deg <= 80):
             raise ConfigError(f"pole.max_tilt_deg={self.max_tilt_deg!r}: must lie in (0, 80]")
         check_numbers("pole", self, ["gate_column_px", "width_noise_px", "width_process",
+                                     "max_accel_px_s2",
                                      "drift_prior_px_s", "refine_window_px"], strict=True)
-        check_numbers("pole", self, ["single_edge_margin_px"])
+        check_numbers("pole", self, ["single_edge_margin_px", "refine_inner_frac"])
         for name in ("track_preference", "replace_ratio"):
             if not (0 <= getattr(self, name) <= 1):
                 raise ConfigError(f"pole.{name}={getattr(self, name)!r}: must lie in [0, 1]")

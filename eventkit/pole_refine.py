@@ -8,7 +8,11 @@ in (x, y, t). :func:`refine_pair` fits the two sheets of one pair jointly, one c
 edge with a common tilt ``s`` and velocity ``v`` (a rigid pole), by least squares over the
 events of each edge's polarity within ``refine_window_px`` of the pair's own prediction,
 twice, each time about the last fit. This is contrast maximisation's model with a squared
-error in place of the contrast, started from the network's answer.
+error in place of the contrast, started from the network's answer. The width comes from one
+more fit whose windows reach only ``refine_inner_frac`` of the width inside the pole: the
+pole's shaded face sends events of both polarities too, and within a symmetric window they
+pull a narrow pole's edges inward (measured on the paper cases: −0.41 px at 4.6 px, 9 %).
+The centre stays the symmetric fit's, which tolerates a larger prediction error.
 """
 
 from __future__ import annotations
@@ -40,6 +44,24 @@ def _solve(x, dy, dt, sel_on, sel_off):
     except np.linalg.LinAlgError:
         return None
     return sol if np.all(np.isfinite(sol)) else None
+
+
+def _window(r, toward: float, half: float, inner: float) -> np.ndarray:
+    """``|r| <= half``, but at most ``inner`` toward the other edge (``toward``: its side)."""
+    if toward > 0:
+        return (r >= -half) & (r <= min(half, inner))
+    return (r <= half) & (r >= -min(half, inner))
+
+
+def _selection(x, dy, dt, on, cols, slope, vel, half, inner, min_events):
+    """Each edge's events within ``half`` of its sheet (at most ``inner`` toward the other
+    edge), or None when an edge has fewer than ``min_events``."""
+    shift = slope * dy + vel * dt
+    sel_on = on & _window(x - cols[0] - shift, float(cols[1] - cols[0]), half, inner)
+    sel_off = ~on & _window(x - cols[1] - shift, float(cols[0] - cols[1]), half, inner)
+    if min(int(sel_on.sum()), int(sel_off.sum())) < min_events:
+        return None
+    return sel_on, sel_off
 
 
 def refine_pair(x, y, t, on, c_on: float, c_off: float, theta_deg: float, t_mid: float,
@@ -85,17 +107,23 @@ def refine_pair(x, y, t, on, c_on: float, c_off: float, theta_deg: float, t_mid:
     cols = np.array([c_on, c_off], np.float64)
     vel = float(vel_px_per_us)
     for _ in range(REFINE_ITERATIONS):
-        pred_on = cols[0] + slope * dy + vel * dt
-        pred_off = cols[1] + slope * dy + vel * dt
-        sel_on = on & (np.abs(x - pred_on) <= cfg.refine_window_px)
-        sel_off = ~on & (np.abs(x - pred_off) <= cfg.refine_window_px)
-        n_on, n_off = int(sel_on.sum()), int(sel_off.sum())
-        if min(n_on, n_off) < cfg.refine_min_events:
+        sel = _selection(x, dy, dt, on, cols, slope, vel, cfg.refine_window_px, math.inf,
+                         cfg.refine_min_events)
+        if sel is None:
             return None
-        sol = _solve(x, dy, dt, sel_on, sel_off)
+        sol = _solve(x, dy, dt, *sel)
         if sol is None:
             return None
         cols, slope, vel = sol[:2], float(sol[2]), float(sol[3])
+    # the width: the edges refitted once more with their inner windows cut to a share of
+    # the width, so that events from the pole's face do not pull a narrow pole's edges in
+    inner = cfg.refine_inner_frac * abs(float(cols[1] - cols[0]))
+    sel = _selection(x, dy, dt, on, cols, slope, vel, cfg.refine_window_px, inner,
+                     cfg.refine_min_events)
+    sol = None if sel is None else _solve(x, dy, dt, *sel)
+    if sol is not None:
+        mid, half_width = (cols[0] + cols[1]) / 2, (sol[1] - sol[0]) / 2
+        cols = np.array([mid - half_width, mid + half_width])
     if abs(slope) > math.tan(math.radians(cfg.max_tilt_deg)):
         return None
     return float(cols[0]), float(cols[1]), vel

@@ -21,6 +21,9 @@ docs/algorithms.md for the measurements behind each step. Per slot:
 5. One edge in view (``single_edge``): when the track's prediction puts one edge outside
    the sensor and a line lies within the gate of the other edge, the pole is reported from
    that edge and the track's width, with ``edges = 1``.
+6. Nothing seen (``coast_slots``): an established track whose predicted edges both lie in
+   view is reported from its prediction for a slot or two, with ``edges = 0``; the track
+   itself is not updated.
 """
 
 from __future__ import annotations
@@ -47,6 +50,9 @@ _TH, _W, _COL, _STR, _TOT, _TMID, _VEL, _CON, _COFF = range(9)
 
 SINGLE_EDGE_MIN_HITS = 3
 """Pairs a track must have reported before its width stands in for a missing edge."""
+
+COAST_MIN_HITS = 5
+"""Pairs a track must have reported before its prediction stands in for a slot without one."""
 
 SPIKE_RHO_SD_PX = 1.0
 """Scatter of one spike's ρ about its line, px (the network's ±3 px inhibition window and
@@ -75,6 +81,8 @@ class Track:
     """Support of the weaker edge of the last pair reported."""
     hits: int = 1
     """Pairs reported on this track (a new track has one)."""
+    theta: float = 90.0
+    """Angle of the last pole reported, deg."""
 
     def predict(self, slot: int, cfg: PoleConfig) -> tuple[float, np.ndarray, np.ndarray]:
         """Column, width state and covariance predicted for ``slot``."""
@@ -255,12 +263,25 @@ def robust_pole(theta, rho, t, polarity, cfg: PoleConfig, track: Track | None, s
                 # the width is held, not extrapolated: nothing measures it now
                 return (th, w, col, 1), Track(slot, col, vel, np.array([w, 0.0]), cov,
                                               single=track.single + 1, hits=track.hits,
-                                              strength=track.strength)
+                                              strength=track.strength, theta=th)
     if best is None:
-        return None, track
+        return _coasted(track, slot, cfg), track
     if track is not None and cand[best, _STR] < cfg.replace_ratio * track.strength:
-        return None, track  # a weak pair elsewhere does not end a strong track at once
+        # a weak pair elsewhere does not end a strong track at once
+        return _coasted(track, slot, cfg), track
     return _report_pair(_refined(cand[best], events, cfg), None, slot, cfg)
+
+
+def _coasted(track: Track | None, slot: int, cfg: PoleConfig):
+    """The track's predicted pole for a slot without evidence, or None (step 6)."""
+    if (track is None or track.hits < COAST_MIN_HITS
+            or not 0 < slot - track.slot <= cfg.coast_slots):
+        return None
+    col = track.predict(slot, cfg)[0]
+    half = float(track.width[0]) / 2
+    if col - half < 0 or col + half > cfg.sensor_width - 1:
+        return None
+    return (track.theta, float(track.width[0]), col, 0)
 
 
 def _refined(c: np.ndarray, events, cfg: PoleConfig) -> np.ndarray:
@@ -280,6 +301,16 @@ def _refined(c: np.ndarray, events, cfg: PoleConfig) -> np.ndarray:
     return out
 
 
+def _plausible_velocity(vel: float, track: Track, slot: int, cfg: PoleConfig) -> float:
+    """A pair's drift, kept within ``max_accel_px_s2`` of the track's velocity.
+
+    A slot with a handful of spikes per line (where a sweep reverses, few events come) can
+    measure a drift of thousands of px/s from the ±3 px scatter of its spikes; extrapolated
+    to the slot's end it puts the column tens of px off."""
+    limit = cfg.max_accel_px_s2 * (cfg.slot_us * 1e-6) ** 2 * (slot - track.slot)
+    return min(max(vel, track.velocity - limit), track.velocity + limit)
+
+
 def _report_pair(c: np.ndarray, track: Track | None, slot: int, cfg: PoleConfig):
     vel, width, t_mid = float(c[_VEL]), float(c[_W]), float(c[_TMID])
     col_mid = float(c[_COL]) - (vel * (cfg.slot_us - t_mid) / cfg.slot_us
@@ -289,6 +320,8 @@ def _report_pair(c: np.ndarray, track: Track | None, slot: int, cfg: PoleConfig)
         recent = track is not None and slot - track.slot <= 2 and math.isfinite(track.mid[0])
         vel = ((col_mid - track.mid[0]) / (mid[1] - track.mid[1]) * cfg.slot_us if recent
                else 0.0)
+    if track is not None and cfg.drift_correction:
+        vel = _plausible_velocity(vel, track, slot, cfg)
     col = col_mid + (vel * (cfg.slot_us - t_mid) / cfg.slot_us
                      if cfg.column_at_slot_end else 0.0)
     if track is None:
@@ -298,4 +331,5 @@ def _report_pair(c: np.ndarray, track: Track | None, slot: int, cfg: PoleConfig)
         track = Track(slot, col, vel, x, cov, hits=track.hits + 1)
     track.mid = mid
     track.strength = float(c[_STR])
+    track.theta = float(c[_TH])
     return (float(c[_TH]), float(track.width[0]), col, 2), track

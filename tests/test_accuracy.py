@@ -6,11 +6,11 @@ so that the gap stays visible and a fix shows as an unexpected pass:
 
 | metric | target | case 1 | case 2 |
 | --- | --- | --- | --- |
-| `pole_good_rate` (column ±2 px, width ±max(1 px, 10 %)) | ≥ 0.90 | 0.8998 | 0.915 |
-| `pole_good_near_rate` (true width > 20 px) | ≥ 0.80 | 0.96 | 0.92 |
-| reached, command switches | reached, ≤ 6 | yes, 4 | yes, 4 |
-| robust depth, median relative error, 2.5 → 0.5 m | ≤ 5 % | 8.4 % | 2.6 % |
-| robust depth, worst 0.5 m bin | ≤ 10 % | 38 % (2–2.5 m) | 16 % (2–2.5 m) |
+| `pole_good_rate` (column ±2 px, width ±max(1 px, 10 %)) | ≥ 0.90 | 0.932 | 0.943 |
+| `pole_good_near_rate` (true width > 20 px) | ≥ 0.80 | 0.94 | 0.98 |
+| reached, command switches | reached, ≤ 6 | yes, 4 | yes, 6 |
+| robust depth, median relative error, 2.5 → 0.5 m | ≤ 5 % | 3.7 % | 2.7 % |
+| robust depth, worst 0.5 m bin | ≤ 10 % | 17 % (2–2.5 m), 10.3 % (1.5–2 m) | 12 % (2–2.5 m) |
 | head-motion frequency vs the gait's | within 2 % | 0.2 % | 0.4 % |
 | replayed commands equal the online ones | identical | yes | yes |
 """
@@ -42,11 +42,7 @@ def bin_errors(m: dict) -> dict:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scene", [
-    pytest.param("paper-case1", marks=pytest.mark.xfail(
-        strict=True, reason="reached: 0.8998 (997 of 1108 slots; one slot short)")),
-    "paper-case2",
-])
+@pytest.mark.parametrize("scene", SCENES)
 def test_pole_good_rate(metrics, scene):
     assert metrics[scene]["pole_good_rate"] >= 0.90
 
@@ -70,12 +66,7 @@ def test_reached_with_few_switches(metrics, scene):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scene", [
-    pytest.param("paper-case1", marks=pytest.mark.xfail(
-        strict=True, reason="reached: 8.4 % (two turns change the approach speed the "
-                            "width fit assumes)")),
-    "paper-case2",
-])
+@pytest.mark.parametrize("scene", SCENES)
 def test_robust_depth_over_the_approach(metrics, scene):
     m = metrics[scene]
     assert m["depth_robust_approach_rel_err_median"] <= 0.05
@@ -84,8 +75,9 @@ def test_robust_depth_over_the_approach(metrics, scene):
 @pytest.mark.slow
 @pytest.mark.parametrize("scene", [
     pytest.param(s, marks=pytest.mark.xfail(
-        strict=True, reason="reached: 2-2.5 m bin 38 % / 16 % (case 1 / 2): the first "
-                            "seconds give the width fit too short a baseline"))
+        strict=True, reason="reached: 2-2.5 m bin 17 % / 12 % (case 1 / 2), case 1's "
+                            "1.5-2 m 10.3 %, the others <= 3.5 %: the first estimates, 7 s "
+                            "in, rest on a 0.3 px growth of a 4 px width"))
     for s in SCENES])
 def test_robust_depth_in_every_bin(metrics, scene):
     errors = bin_errors(metrics[scene])

@@ -169,24 +169,31 @@ def test_chunking_input_untouched_pickles():
     assert ctl.process(inp).tobytes() == whole.tobytes()
 
 
-def test_timed_rule_by_hand():
-    """Straight 6 s (settle) then 0.8 of a 3.125 s period of rows averaging 0.2 m right at
-    2 m: at 8.5 s the robot turns right for atan(0.2 / 2) / 2.7 deg/s = 2.1146 s, then it
-    is straight again and waits 6 s before it averages anew."""
-    cfg = ControlConfig(model_a=0.0, model_b=0.0, yaw_compensation=False)
-    t = np.arange(0, 20_000_000, 50_000)
+@pytest.mark.parametrize("periods", [1, 2])
+def test_timed_rule_by_hand(periods):
+    """Straight 6 s (settle) then 0.8 of ``periods`` 3.125 s periods of rows averaging 0.2 m
+    right at 2 m: at 8.5 s (one period) or 11 s (two, the default) the robot turns right for
+    atan(0.2 / 2) / 2.7 deg/s = 2.1146 s, then it is straight again and waits 6 s before it
+    averages anew."""
+    cfg = ControlConfig(model_a=0.0, model_b=0.0, yaw_compensation=False,
+                        average_periods=periods)
+    # long enough for two turns, too short for a third
+    t = np.arange(0, 10_000_000 * (periods + 1), 50_000)
     l_px = CX + 0.1 * 64 / TAN  # d·tan β = 0.2 m at 2 m
     out = Controller(cfg).process(rows(t, l_px, 2.0, head=0.0))
     turn_us = math.degrees(math.atan(0.1)) / 2.7 * 1e6
-    start = 6_000_000 + 2_500_000  # settle, then 0.8 * 3.125 s of samples
+    start = 6_000_000 + 2_500_000 * periods  # settle, then 0.8 * 3.125 s per period
     end = start + int(turn_us)  # the turn ends on time, in a row of its own
     ended = np.isnan(out["offset"])
-    assert out["t"][ended].tolist() == [end] and out["command"][ended].tolist() == [0]
+    assert out["t"][ended].tolist()[0] == end and out["command"][ended].tolist()[0] == 0
     assert out["offset"][~ended] == pytest.approx(0.2)
-    # straight from `end`: settle again, then the same average, so the same decision
-    again = 19_150_000  # the first row 6 s + 2.5 s after 10.6146 s
+    # straight from `end`: settle again (the first row 6 s after it), then the same average,
+    # so the same decision
+    again = (end + 6_000_000) // 50_000 * 50_000 + 50_000 + 2_500_000 * periods
     rest = out[~ended]
     expect = (((t >= start) & (t < end)) | (t >= again)).astype(int)
+    second_end = again + int(turn_us)
+    expect[t >= second_end] = 0
     assert rest["command"].tolist() == expect.tolist()
     # a turn whose detections stop still ends on time: `until` says the time has come
     ctl = Controller(cfg)

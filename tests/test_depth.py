@@ -29,6 +29,7 @@ def poles(t_us, width) -> np.ndarray:
     out["width"] = width
     out["offset"] = 63.5  # on the optical axis: no off-axis correction
     out["theta"] = 90
+    out["edges"] = 2  # both edges measured (0: predicted by the track, 1: one edge)
     return out
 
 
@@ -126,6 +127,51 @@ def test_robust_survives_outliers():
     assert np.nanmedian(np.abs(out["distance_robust"][near] - d[near]) / d[near]) < 0.03
 
 
+PERIOD_S = 3.125  # the CPG's default gait period
+
+
+def swinging_approach(seed=0):
+    """A pinhole approach whose depth swings with the gait: the head gains ground unevenly
+    over each period (±3 cm, first and second harmonic), as the paper cases' head does."""
+    t, d, _ = approach()
+    wx = 2 * math.pi / PERIOD_S * t * 1e-6
+    d = d + 0.03 * np.sin(wx + 0.4) + 0.01 * np.cos(2 * wx)
+    rng = np.random.default_rng(seed)
+    return t, d, F_PX * POLE_M / d + 0.02 * rng.standard_normal(t.size)
+
+
+def test_gait_harmonics_keep_the_swing_out_of_a_short_fit():
+    """Over 4.7 s (1.5 periods) the swing tilts a line fit's slope; with the gait's two
+    harmonics in the model the distance comes back (truth: the swinging pinhole depth)."""
+    t, d, w = swinging_approach()
+    n = int(4.7e6 / 50_000)
+    errors = {}
+    for period in (0.0, PERIOD_S):
+        out = DepthEstimator(DepthConfig(window_s=4.7, min_span_s=4.0, period_s=period,
+                                         recent_s=0.0)).process(poles(t, w))
+        rows = np.arange(n, 600)  # the far half of the approach, where the swing dominates
+        line = out["distance_robust"][rows]
+        # the fit's line leaves the swing out: compare with the depth without it
+        smooth = 2.5 - V * t[rows] * 1e-6
+        errors[period] = float(np.nanmedian(np.abs(line - smooth) / smooth))
+    assert errors[PERIOD_S] < 0.02
+    assert errors[0.0] > 3 * errors[PERIOD_S]
+
+
+def test_settle_keeps_the_first_detections_out_of_the_fit():
+    t, d, w = approach()
+    w = w.copy()
+    w[t < 3_000_000] *= 0.97  # a slow start: the first 3 s look farther than they are
+    cfg = DepthConfig(settle_s=3.0)
+    out = DepthEstimator(cfg).process(poles(t, w))
+    ok = np.isfinite(out["distance_robust"])
+    # the first estimate needs min_span_s of detections after the settling time
+    assert not ok[t < 7_000_000].any() and ok[t >= 7_050_000].all()
+    np.testing.assert_allclose(out["distance_robust"][ok], d[ok], rtol=1e-4)
+    polluted = DepthEstimator().process(poles(t, w))["distance_robust"]
+    assert np.nanmax(np.abs(polluted[ok] - d[ok]) / d[ok]) > 0.01
+
+
 def test_chunking_input_untouched_no_shared_memory_pickles():
     t, d, w = approach(0.3)
     p = poles(t, w)
@@ -161,6 +207,7 @@ def test_rejects_bad_input():
     (dict(speed_m_s=0), "speed_m_s"), (dict(spacing=0), "spacing"),
     (dict(window_s=-1), "window_s"), (dict(min_points=2), "min_points"),
     (dict(min_span_s=20), "min_span_s"), (dict(outlier_px=0), "outlier_px"),
+    (dict(period_s=-1.0), "period_s"), (dict(settle_s=math.nan), "settle_s"),
 ])
 def test_config_validation(kw, name):
     with pytest.raises(ConfigError, match=name):

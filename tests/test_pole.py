@@ -429,3 +429,29 @@ def test_follow_motion_kernel_equals_the_numpy_reference(seed):
     assert fast.size == ref.size > 0
     for name in ref.dtype.names:
         np.testing.assert_allclose(fast[name], ref[name], rtol=1e-9, atol=1e-6)
+
+
+def test_event_refit_width_resists_the_pole_face():
+    """Events from a narrow pole's face (both polarities, between the edges) pull a
+    symmetric refit's edges inward; the width's fit with cut inner windows resists them.
+    Truth: edges at 40 and 44.6 px (200 events each, σ 0.3 px), 150 face events of each
+    polarity spread over the pole."""
+    from eventkit.pole_refine import refine_pair
+
+    def width_error(seed, cfg):
+        rng = np.random.default_rng(seed)
+        n, face = 200, 150
+        t = rng.uniform(0, 50_000, 2 * n + 2 * face)
+        y = rng.uniform(0, 128, t.size)
+        on = np.r_[np.ones(n, bool), np.zeros(n, bool), np.ones(face, bool),
+                   np.zeros(face, bool)]
+        x = np.r_[40 + rng.normal(0, 0.3, n), 44.6 + rng.normal(0, 0.3, n),
+                  rng.uniform(40, 44.6, 2 * face)]
+        c_on, c_off, _ = refine_pair(x, y, t, on, 40.5, 44.0, 90.0, 25_000, 0.0, cfg)
+        return (c_off - c_on) - 4.6
+
+    cut = [width_error(s, PoleConfig()) for s in range(12)]
+    symmetric = [width_error(s, PoleConfig(refine_inner_frac=10.0)) for s in range(12)]
+    # measured: median -0.25 px (cut) vs -1.02 px (symmetric)
+    assert abs(np.median(cut)) <= 0.35
+    assert abs(np.median(symmetric)) >= 3 * abs(np.median(cut))

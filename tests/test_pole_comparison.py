@@ -49,7 +49,7 @@ def test_robust_beats_paper_on_synthetic_clutter(clutter):
 def test_real_pen_sweep_meets_the_targets(real):
     """Every moving slot of dvs128_pen_sweeps.aedat against the contrast-maximisation
     reference at the slot's end (sweeps up to 265 px/s): at least 0.90 within 3 px
-    (measured 0.917, 22 of 24); a pole in at most 5 % of the horizontal-pen and quiet slots
+    (measured 0.958, 23 of 24); a pole in at most 5 % of the horizontal-pen and quiet slots
     (measured 2.9 % and 0 %)."""
     summary, _ = real
     assert summary.loc["robust", "within"] >= 0.90
