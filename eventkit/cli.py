@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from eventkit._version import __version__
-from eventkit.errors import EventkitError
+from eventkit.errors import EventkitError, os_error_text, printable
 
 EXIT_USAGE = 2
 
@@ -27,20 +30,37 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _fail(message: str) -> None:
-    print(f"eventkit: error: {' '.join(str(message).split())}", file=sys.stderr)
+    print(f"eventkit: error: {printable(' '.join(str(message).split()))}", file=sys.stderr)
     raise SystemExit(EXIT_USAGE)
 
 
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (a count of events cannot be 0 or negative)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
 def _add_convert(sub) -> None:
+    from eventkit.export import EXPORT_FORMATS
     from eventkit.importers import FORMATS
 
-    p = sub.add_parser("convert", help="import a real recording into an eventkit .h5",
-                       description="Import AEDAT 2/4, EVT 2/3, text, .npy, DSEC or v2e "
-                       "recordings into an eventkit recording (schema 1).")
+    p = sub.add_parser("convert", help="import a real recording into an eventkit .h5, or "
+                       "export it", description="Import AEDAT 2/4, EVT 2/3, text, .npy, DSEC "
+                       "or v2e recordings into an eventkit recording (schema 1), or export any "
+                       "of them to AEDAT 4.0, EVT 2.0/3.0, .npy or text (--to).")
     p.add_argument("input", help="input file")
-    p.add_argument("output", help="output .h5 file")
+    p.add_argument("output", help="output file: .h5 (eventkit), .aedat4, .raw (with --to), "
+                   ".npy, .txt or .csv")
     p.add_argument("--format", default="auto", choices=("auto", *FORMATS),
                    help="input format (default: detected from the content)")
+    p.add_argument("--to", choices=EXPORT_FORMATS,
+                   help="output format (default: from the output's extension; a .raw needs "
+                   "evt2 or evt3)")
     _add_sensor_flags(p)
     p.add_argument("--sort", action="store_true",
                    help="sort events by time instead of refusing decreasing timestamps")
@@ -60,7 +80,7 @@ def _cmd_convert(args) -> int:
 
     result = convert(args.input, args.output, format=args.format, width=args.width,
                      height=args.height, sort=args.sort, force=args.force,
-                     compression=args.compression)
+                     compression=args.compression, to=args.to)
     print(f"wrote {result.path}: {result.events} events, {result.width}x{result.height}, "
           f"from {result.format}")
     return 0
@@ -134,7 +154,7 @@ def _cmd_record(args) -> int:
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="measure throughput (see docs/performance.md)")
     p.add_argument("which", choices=("io", "snn", "dvs", "record", "replay", "all"))
-    p.add_argument("--events", type=int, help="size of the generated stream")
+    p.add_argument("--events", type=_positive_int, help="size of the generated stream")
     p.add_argument("--json", action="store_true", help="print rows as JSON lines")
     p.add_argument("--markdown", action="store_true",
                    help="print one summary table in Markdown (docs/performance.md)")
@@ -173,13 +193,18 @@ def _cmd_bench(args) -> int:
 
 
 def _bench_save_path(name: str) -> Path:
+    from eventkit.h5out import check_output_path
+
     path = Path(name)
     if path.suffix.lower() != ".json":
         raise EventkitError(f"--save {name}: name the file .json")
     if not path.parent.is_dir():
         raise EventkitError(f"--save {name}: folder {path.parent} does not exist; create it "
                             "first")
-    return path
+    try:  # a folder named *.json, or one we cannot write to, fails now, not after the run
+        return check_output_path(path, force=True)
+    except EventkitError as e:
+        raise EventkitError(f"--save {name}: {e}") from e
 
 
 def _add_executor_flags(p) -> None:
@@ -262,9 +287,11 @@ def _cmd_replay(args) -> int:
         write_table(table, args.metrics)
         print(f"wrote {args.metrics}")
     if args.rrd:
+        from pipelines.replay import output_path
         from pipelines.rrd import write_rrd
 
-        rrd = write_rrd(args.files[0], table["output"].iloc[0], args.rrd, force=args.force)
+        replayed = output_path(Path(args.files[0]), args.out, mkdir=False)  # as written
+        rrd = write_rrd(args.files[0], replayed, args.rrd, force=args.force)
         print(f"wrote {rrd}")
     return _report_failures(table)
 
@@ -396,18 +423,60 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
+"""Exit status when stdout's reader went away (``eventkit info x | head -1``), as the
+Unix tools that die of SIGPIPE."""
+
+
+def _sigterm_as_ctrl_c() -> Callable[[], object]:
+    """Make SIGTERM stop the command as Ctrl-C does; returns what undoes it."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None  # only the main thread may set handlers
+    pid = os.getpid()
+
+    def handler(signum, frame):
+        if os.getpid() != pid:  # a forked worker: die as the default action would
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    return lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None
+                                 else previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit status."""
+    """Run the CLI; returns the exit status.
+
+    SIGTERM stops a command as Ctrl-C does (exit 130, outputs kept or removed as on
+    Ctrl-C): writers then leave no half-written file behind.
+    """
+    if hasattr(sys.stdout, "reconfigure"):  # a file name that is not UTF-8 never crashes
+        sys.stdout.reconfigure(errors="backslashreplace")
     args = build_parser().parse_args(argv)
+    restore = _sigterm_as_ctrl_c()
+    if hasattr(signal, "SIGXFSZ"):  # past a file size limit, writes then fail (EFBIG)
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # here, where a broken pipe is handled, not at exit
+        return status
     except EventkitError as e:
         _fail(str(e))
-    except (FileNotFoundError, IsADirectoryError, PermissionError) as e:
-        _fail(f"{e.filename or ''}: {e.strerror or e}")
+    except BrokenPipeError:
+        # Python's recipe: point stdout at /dev/null so the flush at exit is silent.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+    except OSError as e:  # full disk, missing or unreadable file, ...
+        name = os.fsdecode(e.filename) if isinstance(e.filename, bytes) else e.filename
+        _fail(f"{name}: {os_error_text(e)}" if name else os_error_text(e))
     except KeyboardInterrupt:
         print("eventkit: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    finally:
+        restore()
     return 0
 
 

@@ -71,7 +71,25 @@ def _convert(value: str, kind: Any, key: str) -> Any:
             return value
     except ValueError as e:
         raise ConfigError(f"--set {key}={value}: not a valid {kind.__name__}") from e
-    return json.loads(value)
+    try:
+        return json.loads(value)
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"--set {key}={value}: not valid JSON ({e.msg} at character "
+                          f"{e.pos}); write e.g. [1, 2] or {{\"name\": 1}}") from e
+
+
+def _nested(current: Any, value: Any) -> Any:
+    """A field that is itself a config (``sim.cpg``): ``value`` is a JSON object of some of
+    its fields, replaced in ``current``."""
+    known = field_types(type(current))
+    if not isinstance(value, dict):
+        raise ConfigError(f"expected a JSON object of {type(current).__name__} fields, e.g. "
+                          f"{{\"{next(iter(known))}\": ...}}")
+    unknown = sorted(set(value) - set(known))
+    if unknown:
+        raise ConfigError(f"{type(current).__name__} has no parameter {unknown[0]!r}; "
+                          f"known: {', '.join(sorted(known))}")
+    return dataclasses.replace(current, **value)
 
 
 def field_types(config_cls: type) -> dict[str, Any]:
@@ -104,8 +122,10 @@ def apply_overrides(configs: Mapping[str, Any], items: Iterable[str]) -> dict[st
             )
         converted = _convert(value, types[name], f"{section}.{name}")
         try:
+            if dataclasses.is_dataclass(types[name]):
+                converted = _nested(getattr(out[section], name), converted)
             out[section] = dataclasses.replace(out[section], **{name: converted})
-        except (TypeError, ValueError) as e:
+        except (TypeError, ValueError, ArithmeticError) as e:  # a check in __post_init__
             raise ConfigError(f"--set {item}: {e}") from e
     return out
 

@@ -1,4 +1,5 @@
-"""Import a real event-camera recording into an eventkit recording."""
+"""Import a real event-camera recording into an eventkit recording (or export it to another
+format through :mod:`eventkit.export`)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import numpy as np
 from tqdm import tqdm
 
 from eventkit.events import EVENT_DTYPE
+from eventkit.export import export_events, output_format
 from eventkit.h5out import check_output_path
 from eventkit.importers import EventSource, open_source
 from eventkit.recording import RecordingWriter
@@ -39,8 +41,9 @@ def _sorted_chunks(source: EventSource, chunk_size: int) -> Iterator[np.ndarray]
 def convert(src: str | os.PathLike, out: str | os.PathLike, *, format: str = "auto",
             width: int | None = None, height: int | None = None, sort: bool = False,
             force: bool = False, compression: str = "blosc-lz4",
-            chunk_size: int = 1_000_000, progress: bool | None = None) -> ConvertResult:
-    """Convert ``src`` (any importable format) into the recording ``out``.
+            chunk_size: int = 1_000_000, progress: bool | None = None,
+            to: str | None = None) -> ConvertResult:
+    """Convert ``src`` (any importable format) into the recording ``out``, or export it.
 
     Parameters
     ----------
@@ -60,13 +63,19 @@ def convert(src: str | os.PathLike, out: str | os.PathLike, *, format: str = "au
         Overwrite an existing ``out``.
     progress : bool, optional
         Show a progress bar (default: when stderr is a terminal).
+    to : str, optional
+        Output format, one of :data:`eventkit.export.EXPORT_FORMATS` (default: from the
+        extension of ``out``, see :func:`eventkit.export.output_format`); all but
+        ``eventkit`` are written by :func:`eventkit.export.export_events`.
 
     Raises
     ------
     EventkitError
-        On any bad input; no file is then left under ``out``.
+        On any bad input, an output that is the input (or its ``.partial``), another
+        process writing ``out``, or a full disk; no file is then left under ``out``.
     """
-    out = check_output_path(out, force=force)
+    out = check_output_path(out, force=force, inputs=(src,))
+    to = output_format(out, to)
     source = open_source(src, format, width=width, height=height, chunk_size=chunk_size)
     config = {
         "convert": {"input": str(Path(src).resolve()), "format": source.format, "sort": sort,
@@ -75,6 +84,12 @@ def convert(src: str | os.PathLike, out: str | os.PathLike, *, format: str = "au
         "import": source.extra,
     }
     chunks = _sorted_chunks(source, chunk_size) if sort else source.chunks()
+    if to != "eventkit":
+        with tqdm(desc=f"export {Path(src).name}", unit="ev", unit_scale=True,
+                  disable=None if progress is None else not progress) as bar:
+            n = export_events(out, to, chunks, width=source.width, height=source.height,
+                              where=str(src), progress=bar.update)
+        return ConvertResult(out, source.format, n, source.width, source.height)
     writer = RecordingWriter(out, width=source.width, height=source.height,
                              source=source.format, config=config, force=force,
                              compression=compression)

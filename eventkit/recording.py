@@ -26,6 +26,7 @@ import h5py
 import hdf5plugin  # noqa: F401  (registers the Blosc filter for reading)
 import numpy as np
 
+from eventkit import h5in
 from eventkit._version import __version__
 from eventkit.errors import CorruptFileError, EventkitError, NotARecordingError
 from eventkit.events import EVENT_DTYPE, check_bounds, check_monotonic
@@ -37,6 +38,8 @@ from eventkit.schema import (
     RecordingMeta,
     ms_to_idx_entries,
 )
+
+_INT64 = (int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max))
 
 
 class RecordingWriter(KeepOnSuccess):
@@ -86,16 +89,19 @@ class RecordingWriter(KeepOnSuccess):
         self.n_events = 0
         self._next_ms = 0
         self._last_t: int | None = None
-        self.out.h5.attrs.update(self.meta.to_attrs())
-        for name, dtype in EVENT_FIELDS.items():
-            self.out.create(f"events/{name}", dtype)
-        self.out.create("ms_to_idx", MS_TO_IDX_DTYPE)
-        if t_offset is not None:
-            self._write_t_offset(t_offset)
+        with self.out.discarded_on_error():
+            self.out.h5.attrs.update(self.meta.to_attrs())
+            for name, dtype in EVENT_FIELDS.items():
+                self.out.create(f"events/{name}", dtype)
+            self.out.create("ms_to_idx", MS_TO_IDX_DTYPE)
+            # Present from the start, so the .partial is a readable recording before the
+            # first event; an unknown offset is set by the first event.
+            self.out.scalar("t_offset", np.int64(t_offset or 0))
+            self.out.publish()
 
     def _write_t_offset(self, t_offset: int) -> None:
         self.t_offset = int(t_offset)
-        self.out.h5.create_dataset("t_offset", data=np.int64(self.t_offset))
+        self.out.scalar("t_offset", np.int64(self.t_offset))
 
     def append(self, events: np.ndarray) -> None:
         """Append a chunk of events (absolute µs; ``t_offset`` is subtracted here).
@@ -156,11 +162,12 @@ class RecordingWriter(KeepOnSuccess):
 
 
 def is_recording(path) -> bool:
-    """True if ``path`` is an HDF5 file with the ``eventkit_schema`` attribute."""
+    """True if ``path`` is a safe HDF5 file (:func:`eventkit.h5in.open_h5`) with the
+    ``eventkit_schema`` attribute."""
     try:
-        with h5py.File(path, "r") as h5:
+        with h5in.open_h5(path) as h5:
             return "eventkit_schema" in h5.attrs
-    except OSError:
+    except (OSError, EventkitError):
         return False
 
 
@@ -183,25 +190,32 @@ class Recording:
         where = str(self.path)
         if not self.path.exists():
             raise EventkitError(f"{where}: no such file")
+        # A small chunk cache per dataset keeps windowed reads bounded (HDF5 2 defaults
+        # to several MiB per dataset); two 512 KiB chunks suffice for sequential reads.
+        self.h5 = h5in.open_h5(self.path, rdcc_nbytes=1 << 20, rdcc_nslots=521)
         try:
-            # A small chunk cache per dataset keeps windowed reads bounded (HDF5 2 defaults
-            # to several MiB per dataset); two 512 KiB chunks suffice for sequential reads.
-            self.h5 = h5py.File(self.path, "r", rdcc_nbytes=1 << 20, rdcc_nslots=521)
-        except OSError as e:
-            raise CorruptFileError(f"{where}: not a readable HDF5 file ({e})") from e
-        try:
-            self.meta = RecordingMeta.from_attrs(self.h5.attrs, where=where)
-            for name in REQUIRED_DATASETS:
-                if name not in self.h5:
-                    raise NotARecordingError(f"{where}: missing dataset /{name}")
+            with h5in.corrupt_on_error(where):
+                self._open(where)
         except Exception:
             self.h5.close()
             raise
-        self._ds = {name: self.h5[f"events/{name}"] for name in EVENT_FIELDS}
-        self._ms = self.h5["ms_to_idx"]
-        self.t_offset = int(self.h5["t_offset"][()])
+
+    def _open(self, where: str) -> None:
+        """Read and check the metadata (docs/format.md, "What an input may contain")."""
+        self.meta = RecordingMeta.from_attrs(self.h5.attrs, where=where)
+        for name in REQUIRED_DATASETS:
+            if name not in self.h5:
+                raise NotARecordingError(f"{where}: missing dataset /{name}")
         # An interrupted file may hold a few more rows in one column than another.
+        self._ds = h5in.event_datasets(where, self.h5, equal=False)
         self.n_events = min(ds.shape[0] for ds in self._ds.values())
+        self._ms = h5in.ms_to_idx(where, self.h5)
+        self.t_offset = h5in.int_scalar(where, self.h5, "t_offset")
+        for t in (self.t_start, self.t_end):  # t is sorted: its ends bound t + t_offset
+            if t is not None and not _INT64[0] <= t + self.t_offset <= _INT64[1]:
+                raise CorruptFileError(
+                    f"{where}: t={t} us plus /t_offset={self.t_offset} us overflows int64 µs; "
+                    "the file is corrupt")
 
     @property
     def width(self) -> int:
@@ -210,6 +224,12 @@ class Recording:
     @property
     def height(self) -> int:
         return self.meta.sensor_height
+
+    @property
+    def sensor_size(self) -> tuple[int, int, int]:
+        """``(width, height, 2)``: tonic's ``sensor_size`` (x, y, polarities), so that
+        ``tonic.transforms.ToFrame(sensor_size=rec.sensor_size, ...)(rec.events())`` works."""
+        return (self.width, self.height, 2)
 
     @property
     def complete(self) -> bool:
@@ -229,12 +249,15 @@ class Recording:
     @property
     def t_start(self) -> int | None:
         """Timestamp of the first event, µs relative to ``t_offset`` (None when empty)."""
-        return int(self._ds["t"][0]) if self.n_events else None
+        return self._t(0) if self.n_events else None
 
     @property
     def t_end(self) -> int | None:
         """Timestamp of the last event, µs relative to ``t_offset`` (None when empty)."""
-        return int(self._ds["t"][self.n_events - 1]) if self.n_events else None
+        return self._t(self.n_events - 1) if self.n_events else None
+
+    def _t(self, i: int) -> int:
+        return int(h5in.read(self.path, self._ds["t"], i))
 
     def events(self, start: int = 0, stop: int | None = None) -> np.ndarray:
         """Events ``start:stop`` by index, as an :data:`EVENT_DTYPE` array."""
@@ -242,21 +265,46 @@ class Recording:
         start = min(max(start, 0), stop)
         out = np.empty(stop - start, dtype=EVENT_DTYPE)
         for name, ds in self._ds.items():
-            out[name] = ds[start:stop]
+            out[name] = h5in.read(self.path, ds, np.s_[start:stop])
         return out
 
     def index_at(self, t_us: int) -> int:
-        """Index of the first event with ``t >= t_us`` (relative µs), through ``ms_to_idx``."""
+        """Index of the first event with ``t >= t_us`` (relative µs), through ``ms_to_idx``.
+
+        The two index entries used are checked against ``t`` (in bounds, ordered, and
+        ``t[lo - 1] < lo_ms * 1000 <= t[lo]``); a corrupt entry is not trusted and the whole
+        of ``t`` is searched instead, so a damaged index costs time, never events.
+        """
         if t_us <= 0:
             return 0
         k = t_us // 1000
         n_ms = self._ms.shape[0]
-        if k + 1 < n_ms:
-            lo, hi = int(self._ms[k]), int(self._ms[k + 1])
-        else:  # beyond the index (an interrupted file): search the unindexed tail
-            lo, hi = (int(self._ms[n_ms - 1]) if n_ms else 0), self.n_events
-        lo, hi = min(lo, self.n_events), min(hi, self.n_events)
-        return lo + int(np.searchsorted(self._ds["t"][lo:hi], t_us, side="left"))
+        # Beyond the index (an interrupted file): search the unindexed tail.
+        k_lo, k_hi = (k, k + 1) if k + 1 < n_ms else (n_ms - 1, None)
+        lo = self._ms_entry(k_lo) if k_lo >= 0 else 0
+        hi = self.n_events if k_hi is None else self._ms_entry(k_hi)
+        if not self._entry_ok(lo, k_lo) or hi < lo or (k_hi is not None
+                                                       and not self._entry_ok(hi, k_hi)):
+            lo, hi = 0, self.n_events
+        return self._search(t_us, lo, hi)
+
+    def _ms_entry(self, k: int) -> int:
+        return int(h5in.read(self.path, self._ms, k))
+
+    def _entry_ok(self, i: int, k: int) -> bool:
+        """Whether ``i`` can be ``ms_to_idx[k]``: the first event with ``t >= 1000 k``."""
+        if not 0 <= i <= self.n_events:
+            return False
+        return (i == 0 or self._t(i - 1) < 1000 * k) and (
+            i == self.n_events or self._t(i) >= 1000 * k)
+
+    def _search(self, t_us: int, lo: int, hi: int) -> int:
+        """First index in ``lo..hi`` with ``t >= t_us``, reading at most ~64k values of t."""
+        while hi - lo > 1 << 16:  # bisect on single reads first: bounded memory
+            mid = (lo + hi) // 2
+            lo, hi = (mid, hi) if self._t(mid) < t_us else (lo, mid)
+        t = h5in.read(self.path, self._ds["t"], np.s_[lo:hi])
+        return lo + int(np.searchsorted(t, t_us, side="left"))
 
     def time_window(self, t0: int, t1: int) -> np.ndarray:
         """Events with ``t0 <= t < t1`` (relative µs)."""
@@ -293,7 +341,12 @@ class Recording:
         """All datasets of a group as arrays (for the small groups: robot, ground truth)."""
         if group not in self.h5:
             raise NotARecordingError(f"{self.path}: no group /{group}")
-        return {k: v[()] for k, v in self.h5[group].items() if isinstance(v, h5py.Dataset)}
+        out = {}
+        for name, ds in self.h5[group].items():
+            if isinstance(ds, h5py.Dataset):
+                h5in.check_allocated(self.path, ds)
+                out[name] = h5in.read(self.path, ds)
+        return out
 
     def close(self) -> None:
         self.h5.close()

@@ -1,7 +1,7 @@
 """The recording file format, schema version 1, as data: names, dtypes, attributes.
 
 This module does no I/O (h5py reading and writing live in :mod:`eventkit.recording`). It
-describes the layout of DESIGN.md so that the writer, the reader and the docs agree.
+describes the layout of docs/format.md so that the writer, the reader and the docs agree.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from eventkit.errors import NotARecordingError, SchemaVersionError
+from eventkit.errors import CorruptFileError, NotARecordingError, SchemaVersionError
 
 SCHEMA_VERSION = 1
 """The schema version this eventkit writes and reads."""
@@ -89,32 +89,126 @@ class RecordingMeta:
 
     @classmethod
     def from_attrs(cls, attrs: Mapping[str, Any], *, where: str = "recording") -> RecordingMeta:
-        """Parse root attributes; the schema version is checked first."""
+        """Parse root attributes strictly; the schema version is checked first.
+
+        Raises
+        ------
+        NotARecordingError
+            ``eventkit_schema``, ``sensor_width`` or ``sensor_height`` is missing.
+        SchemaVersionError
+            ``eventkit_schema`` is an integer other than :data:`SCHEMA_VERSION`.
+        CorruptFileError
+            An attribute has the wrong type (a string, an array, ``complete='False'``), is out
+            of range, or ``config`` is not a JSON object.
+        """
         if "eventkit_schema" not in attrs:
             raise NotARecordingError(
                 f"{where}: no 'eventkit_schema' attribute, so not an eventkit recording; "
                 "import it with 'eventkit convert'"
             )
-        schema = int(attrs["eventkit_schema"])
+        schema = attr_int(attrs, "eventkit_schema", where)
         if schema != SCHEMA_VERSION:
             raise SchemaVersionError(
-                f"{where}: schema version {schema}, this eventkit reads version "
+                f"{where}: eventkit_schema={schema}, but this eventkit reads schema version "
                 f"{SCHEMA_VERSION}; upgrade eventkit"
             )
         missing = [k for k in ("sensor_width", "sensor_height") if k not in attrs]
         if missing:
             raise NotARecordingError(f"{where}: missing root attribute {missing[0]!r}")
-        config = attrs.get("config", "{}")
         return cls(
             schema=schema,
-            sensor_width=int(attrs["sensor_width"]),
-            sensor_height=int(attrs["sensor_height"]),
-            fov_deg=float(attrs.get("fov_deg", 65.0)),
-            source=str(attrs.get("source", "unknown")),
-            created_by=str(attrs.get("created_by", "unknown")),
-            complete=bool(attrs.get("complete", False)),
-            config=json.loads(config) if isinstance(config, str) else dict(config),
+            sensor_width=attr_int(attrs, "sensor_width", where, bounds=(1, MAX_SENSOR_SIZE)),
+            sensor_height=attr_int(attrs, "sensor_height", where, bounds=(1, MAX_SENSOR_SIZE)),
+            fov_deg=attr_float(attrs, "fov_deg", where, default=65.0, bounds=(0.0, 180.0)),
+            source=attr_str(attrs, "source", where, default="unknown"),
+            created_by=attr_str(attrs, "created_by", where, default="unknown"),
+            complete=attr_bool(attrs, "complete", where, default=False),
+            config=attr_config(attrs, where),
         )
+
+
+MAX_SENSOR_SIZE = 65535
+"""Largest sensor width or height a reader accepts (faery's and AEDAT 4's sizes are 16-bit)."""
+
+_NO_DEFAULT = object()
+
+
+def _scalar(attrs: Mapping[str, Any], key: str, where: str, default: Any) -> Any:
+    """``attrs[key]`` unwrapped from NumPy, refusing arrays; ``default`` when absent."""
+    if key not in attrs:
+        if default is _NO_DEFAULT:
+            raise NotARecordingError(f"{where}: missing root attribute {key!r}")
+        return default
+    value = attrs[key]
+    if isinstance(value, np.ndarray):
+        raise CorruptFileError(
+            f"{where}: root attribute {key} is an array of shape {value.shape}; it must be a "
+            "single value")
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _bad(where: str, key: str, value: Any, want: str) -> CorruptFileError:
+    return CorruptFileError(f"{where}: root attribute {key}={value!r:.80} is not {want}; "
+                            "the file is corrupt or was not written by eventkit")
+
+
+def attr_int(attrs: Mapping[str, Any], key: str, where: str, *, default: Any = _NO_DEFAULT,
+             bounds: tuple[int, int] | None = None) -> int:
+    """An integer attribute (not a bool, string or float), optionally within ``bounds``."""
+    value = _scalar(attrs, key, where, default)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _bad(where, key, value, "an integer")
+    if bounds is not None and not bounds[0] <= value <= bounds[1]:
+        raise _bad(where, key, value, f"between {bounds[0]} and {bounds[1]}")
+    return value
+
+
+def attr_float(attrs: Mapping[str, Any], key: str, where: str, *, default: Any = _NO_DEFAULT,
+               bounds: tuple[float, float] | None = None) -> float:
+    """A finite number attribute, optionally strictly within ``bounds``."""
+    value = _scalar(attrs, key, where, default)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+        raise _bad(where, key, value, "a finite number")
+    if bounds is not None and not bounds[0] < value < bounds[1]:
+        raise _bad(where, key, value, f"strictly between {bounds[0]:g} and {bounds[1]:g}")
+    return float(value)
+
+
+def attr_str(attrs: Mapping[str, Any], key: str, where: str, *,
+             default: Any = _NO_DEFAULT) -> str:
+    """A text attribute (HDF5 variable- or fixed-length string, UTF-8)."""
+    value = _scalar(attrs, key, where, default)
+    if isinstance(value, bytes):
+        try:
+            value = value.decode("utf-8")
+        except UnicodeDecodeError:
+            raise _bad(where, key, value, "UTF-8 text") from None
+    if not isinstance(value, str):
+        raise _bad(where, key, value, "a string")
+    return value
+
+
+def attr_bool(attrs: Mapping[str, Any], key: str, where: str, *,
+              default: Any = _NO_DEFAULT) -> bool:
+    """A boolean attribute: only HDF5's bool type (the string ``'False'`` would be truthy)."""
+    value = _scalar(attrs, key, where, default)
+    if not isinstance(value, bool):
+        raise _bad(where, key, value, "a boolean (h5py bool)")
+    return value
+
+
+def attr_config(attrs: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """The ``config`` attribute: a JSON object (``{}`` when absent)."""
+    if isinstance(attrs.get("config"), Mapping):  # a mapping given in Python, not from HDF5
+        return dict(attrs["config"])
+    text = attr_str(attrs, "config", where, default="{}")
+    try:
+        config = json.loads(text)
+    except ValueError as e:
+        raise _bad(where, "config", text, f"valid JSON ({e})") from None
+    if not isinstance(config, dict):
+        raise _bad(where, "config", text, "a JSON object")
+    return config
 
 
 def ms_to_idx_entries(t: np.ndarray, first_ms: int, last_ms: int, base: int) -> np.ndarray:

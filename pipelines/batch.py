@@ -9,6 +9,7 @@ recording has some. Results become one pandas table, one row per task, failures 
 from __future__ import annotations
 
 import itertools
+import os
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,7 +19,8 @@ import h5py
 import pandas as pd
 
 from eventkit.config import parse_set
-from eventkit.errors import ConfigError, EventkitError
+from eventkit.errors import ConfigError, EventkitError, printable
+from eventkit.h5out import partial_path
 from pipelines.executors import Task, run_tasks
 from pipelines.replay import output_path, replay_file
 
@@ -73,11 +75,36 @@ def _table(results, extra: Sequence[dict[str, Any]] | None = None) -> pd.DataFra
     for i, r in enumerate(results):
         base = dict(extra[i]) if extra else {}
         if r.ok:
-            rows.append(base | r.value)
+            row = base | r.value
         else:
-            rows.append(base | {"file": r.key.split("|")[-1], "status": "failed",
-                                "error": r.error})
+            row = base | {"file": r.key.split("|")[-1], "status": "failed", "error": r.error}
+        # A file name that is not UTF-8 would break the table (and its printing) otherwise.
+        rows.append({k: printable(v) if isinstance(v, str) else v for k, v in row.items()})
     return pd.DataFrame(rows)
+
+
+def check_outputs(paths: Sequence[str], out: str | None) -> None:
+    """Refuse a batch where two inputs would write the same output (``a/x.h5`` and
+    ``b/x.h5`` into one ``--out`` folder) or one's output is another input: a result would
+    be lost or an input destroyed."""
+    many = len(paths) > 1
+    written: dict[str, str] = {}
+    for path in paths:
+        target = output_path(Path(path), out, many=many, mkdir=False)
+        key = os.path.realpath(target)
+        if key in written:
+            raise EventkitError(
+                f"{path} and {written[key]} would both be replayed into {target}; give them "
+                "different names, or replay them separately with different --out folders")
+        written[key] = path
+    inputs = {os.path.realpath(p): p for p in paths}
+    for key, path in written.items():
+        for name in (key, str(partial_path(Path(key)))):
+            if name in inputs:
+                what = ("choose another --out" if inputs[name] == path
+                        else "rename it or replay the two separately")
+                raise EventkitError(f"{inputs[name]}: is also the replay output of {path}; "
+                                    f"writing it would destroy the input, {what}")
 
 
 def replay_many(paths: Sequence[str], *, stage: str = "pole", out: str | None = None,
@@ -86,7 +113,14 @@ def replay_many(paths: Sequence[str], *, stage: str = "pole", out: str | None = 
                 resume: bool = False, force: bool = False, metrics: bool = True,
                 width: int | None = None, height: int | None = None,
                 progress: bool | None = None) -> pd.DataFrame:
-    """Replay ``paths`` on ``executor``; one row per recording, failures as rows."""
+    """Replay ``paths`` on ``executor``; one row per recording, failures as rows.
+
+    Raises
+    ------
+    EventkitError
+        Two inputs would write the same output (:func:`check_outputs`).
+    """
+    check_outputs(paths, out)
     many = len(paths) > 1
     one_serial = not many and executor == "serial"  # show the replay's own progress bar
     tasks = [Task(str(p), replay_task, {"path": str(p), "stage": stage, "out": out,

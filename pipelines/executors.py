@@ -151,10 +151,12 @@ def run_dask(tasks: Sequence[Task], workers: int | None, scheduler: str | None,
                                    processes=True, dashboard_address=None, host="127.0.0.1")
     try:
         client = Client(cluster if cluster is not None else scheduler, timeout=_CONNECT_TIMEOUT)
-    except OSError as e:
-        raise EventkitError(f"--scheduler {scheduler}: cannot connect ({e}); start it with "
-                            "'dask scheduler' or leave --scheduler out for a local cluster"
-                            ) from e
+    except (OSError, ValueError, TypeError) as e:  # ValueError: not an address, or its scheme
+        if cluster is not None:
+            cluster.close()
+        raise EventkitError(f"--scheduler {scheduler}: cannot connect ({e}); give an "
+                            "address like tcp://HOST:8786 of a scheduler started with 'dask "
+                            "scheduler', or leave --scheduler out for a local cluster") from e
     try:
         futures = [client.submit(_call, t, key=f"eventkit-{i}-{t.key}", pure=False)
                    for i, t in enumerate(tasks)]

@@ -20,7 +20,7 @@ Notes
 -----
 Times in the data are integer µs relative to the recording's ``t_offset`` (as in
 ``/events/t``); the plots show seconds. Lateral positions are m, + to the right of the
-direction of travel (:func:`recorders.calibration.lateral_offsets`).
+direction of travel (:func:`pipelines.headmotion.lateral_line`).
 
 Examples
 --------
@@ -47,11 +47,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from eventkit import h5in
 from eventkit._version import __version__
 from eventkit.errors import EventkitError
 from eventkit.h5out import written_atomically
 from eventkit.headmotion import HeadMotion, analyse_head_motion
 from eventkit.recording import Recording
+from pipelines.headmotion import lateral_line
 
 __all__ = [
     "FIGURE_FILES",
@@ -319,7 +321,8 @@ def _read(h5, name: str, ndim: int = 1) -> np.ndarray | None:
     obj = None if h5 is None else h5.get(name)
     if not isinstance(obj, h5py.Dataset) or obj.ndim != ndim:
         return None
-    return obj[()]
+    h5in.check_allocated(h5.filename, obj)  # a declared 2**40 rows would never finish
+    return h5in.read(h5.filename, obj)
 
 
 def _xy(h5, name: str) -> np.ndarray | None:
@@ -352,7 +355,7 @@ def read_head_trajectory(rec_h5) -> HeadTrajectory:
     Preferred: the straight calibration crawl stored in ``/online/headmotion`` (datasets
     ``t``, ``lateral``; attrs ``frequency_hz``, ``amplitude_m``), the trajectory the
     controller's Eq. 5 model was fitted to. Otherwise ``/ground_truth/camera_pos`` across the
-    mean path (:func:`recorders.calibration.lateral_offsets`), over the longest stretch of at
+    mean path (:func:`pipelines.headmotion.lateral_line`), over the longest stretch of at
     least :data:`MIN_STRAIGHT_S` with ``/robot/command == 0``, else over the whole run.
 
     Raises
@@ -400,9 +403,7 @@ def read_ground_truth_lateral(rec_h5, *, straight: bool = True) -> HeadTrajector
             what = f"straight stretch {gt_t[0] * 1e-6:.1f}-{gt_t[-1] * 1e-6:.1f} s"
     if np.linalg.norm(xy[-1] - xy[0]) < 1e-6:
         return None
-    from recorders.calibration import lateral_offsets  # imports MuJoCo: only when needed
-
-    return HeadTrajectory(t_us=gt_t, lateral_m=lateral_offsets(gt_t, xy),
+    return HeadTrajectory(t_us=gt_t, lateral_m=lateral_line(gt_t, xy),
                           source=f"/ground_truth/camera_pos, {what}")
 
 

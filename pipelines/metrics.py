@@ -28,7 +28,7 @@ import hdf5plugin  # noqa: F401  (registers the Blosc filter)
 import numpy as np
 import pandas as pd
 
-from eventkit.errors import EventkitError
+from eventkit.errors import EventkitError, printable
 from eventkit.h5out import written_atomically
 from eventkit.recording import Recording
 from pipelines.headmotion import GROUP as HEADMOTION_GROUP
@@ -141,7 +141,10 @@ def headmotion_metrics(frequency_hz: float, amplitude_m: float, t_us, reconstruc
     """Head motion against the ground-truth lateral trajectory and the gait's frequency.
 
     ``lateral_truth`` (m, at ``t_truth``) is the measured lateral offset from the mean path;
-    ``reconstructed`` (m, at ``t_us``) the analysis's model of it.
+    ``reconstructed`` (m, at ``t_us``) the analysis's model of it. The analysis was fitted to
+    that same series, so the amplitude and RMS figures are fit residuals (how much of the
+    swing the sinusoid misses), not errors against an independent truth; only the frequency
+    is compared with an independent value, the gait's.
 
     Returns
     -------
@@ -149,15 +152,16 @@ def headmotion_metrics(frequency_hz: float, amplitude_m: float, t_us, reconstruc
         ``headmotion_frequency_rel_err`` ``(f − f_gait)/f_gait``;
         ``headmotion_amplitude_truth_m`` ``√2·RMS`` of the true lateral offset after
         removing its least-squares mean and linear drift (the amplitude of a sinusoid of the
-        same power); ``headmotion_amplitude_rel_err`` ``A/A_truth − 1``;
-        ``headmotion_rms_err_m`` RMS of ``reconstructed − truth`` at the common samples.
+        same power); ``headmotion_fit_residual_amplitude_rel`` ``A/A_truth − 1``;
+        ``headmotion_fit_residual_rms_m`` RMS of ``reconstructed − truth`` at the common
+        samples.
 
     Examples
     --------
     >>> t = np.arange(0, 10_000_000, 10_000)
     >>> y = 0.1 * np.sin(2 * np.pi * 0.32e-6 * t)               # 3.2 periods
     >>> r = headmotion_metrics(0.32, 0.1, t, y, t, y, gait_frequency=0.32)
-    >>> r["headmotion_frequency_rel_err"], r["headmotion_rms_err_m"]
+    >>> r["headmotion_frequency_rel_err"], r["headmotion_fit_residual_rms_m"]
     (0.0, 0.0)
     >>> round(r["headmotion_amplitude_truth_m"], 2)
     0.1
@@ -182,9 +186,9 @@ def headmotion_metrics(frequency_hz: float, amplitude_m: float, t_us, reconstruc
     f_err = (frequency_hz - gait_frequency) / gait_frequency if gait_frequency > 0 else NAN
     return {"headmotion_frequency_rel_err": float(f_err),
             "headmotion_amplitude_truth_m": a_truth,
-            "headmotion_amplitude_rel_err": float(amplitude_m / a_truth - 1) if a_truth > 0
-            else NAN,
-            "headmotion_rms_err_m": rms}
+            "headmotion_fit_residual_amplitude_rel": float(amplitude_m / a_truth - 1)
+            if a_truth > 0 else NAN,
+            "headmotion_fit_residual_rms_m": rms}
 
 
 # --- one recording ------------------------------------------------------------------------
@@ -266,7 +270,8 @@ def recording_metrics(recording_path: str | os.PathLike,
         replay_path = Path(replay_path)
         with open_replay(replay_path) as f:
             made_from = Path(str(_py(f.attrs.get("input", "")))).name
-            if made_from and made_from != recording_path.name:
+            # replay stores the input's name as printable() text (HDF5 strings are UTF-8)
+            if made_from and made_from != printable(recording_path.name):
                 raise EventkitError(
                     f"{replay_path}: is the replay of {made_from}, not of "
                     f"{recording_path.name}; pass the matching pair")
@@ -336,8 +341,8 @@ def recording_metrics(recording_path: str | os.PathLike,
     row["gait_frequency_hz"] = f_gait
     hm_keys = ("headmotion_frequency_hz", "headmotion_amplitude_m", "headmotion_model_a",
                "headmotion_model_b", "headmotion_frequency_rel_err",
-               "headmotion_amplitude_truth_m", "headmotion_amplitude_rel_err",
-               "headmotion_rms_err_m")
+               "headmotion_amplitude_truth_m", "headmotion_fit_residual_amplitude_rel",
+               "headmotion_fit_residual_rms_m")
     row.update(dict.fromkeys(hm_keys, NAN))
     row["headmotion_source"] = ""
     row["headmotion_segment"] = ""

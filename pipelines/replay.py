@@ -17,9 +17,10 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
+from eventkit import h5in
 from eventkit._version import __version__
 from eventkit.config import apply_overrides, dumps, from_jsonable
-from eventkit.errors import ConfigError, CorruptFileError, EventkitError
+from eventkit.errors import ConfigError, EventkitError, printable
 from eventkit.h5out import H5Output
 from eventkit.importers import detect_format, open_source
 from eventkit.perception import GROUP_DTYPES, Perception, default_configs
@@ -118,10 +119,7 @@ def open_replay(path: str | os.PathLike) -> h5py.File:
     path = Path(path)
     if not path.is_file():
         raise EventkitError(f"{path}: no such replay file; make one with `eventkit replay`")
-    try:
-        h5 = h5py.File(path, "r")
-    except OSError as e:
-        raise CorruptFileError(f"{path}: not a readable HDF5 file ({e})") from e
+    h5 = h5in.open_h5(path)  # refuses links and storage outside the file
     if "stage" not in h5.attrs or "sensor_width" not in h5.attrs:
         h5.close()
         raise EventkitError(f"{path}: not an eventkit replay (no 'stage' attribute); make one "
@@ -151,8 +149,10 @@ def resolve_configs(width: int, height: int, sets: Sequence[str] = (), *, stage:
     return apply_overrides(configs, [*early, *sets])
 
 
-def output_path(input_path: Path, out: str | os.PathLike | None, *, many: bool = False) -> Path:
-    """``--out`` ending in .h5 is the file; else a folder for ``<name>.replay.h5``."""
+def output_path(input_path: Path, out: str | os.PathLike | None, *, many: bool = False,
+                mkdir: bool = True) -> Path:
+    """``--out`` ending in .h5 is the file; else a folder for ``<name>.replay.h5`` (created
+    unless ``mkdir`` is false)."""
     name = input_path.name.removesuffix(".h5") if input_path.suffix == ".h5" else input_path.stem
     filename = f"{name}.replay.h5"
     if out is None:
@@ -162,7 +162,8 @@ def output_path(input_path: Path, out: str | os.PathLike | None, *, many: bool =
         if many:
             raise EventkitError(f"--out {out}: several inputs need a folder, not one .h5 file")
         return out
-    out.mkdir(parents=True, exist_ok=True)
+    if mkdir:
+        out.mkdir(parents=True, exist_ok=True)
     return out / filename
 
 
@@ -226,18 +227,20 @@ def _headmotion(source: EventInput, stage: str):
 
 def _replay(source: EventInput, chain: Perception, configs, stage, target, force, progress,
             head=None):
-    out = H5Output(target, force=force)
+    out = H5Output(target, force=force, inputs=(source.path,))
     counts = {group: 0 for group in chain.groups}
     n_events, t_last = 0, 0
     with out:
         out.h5.attrs.update({
-            "created_by": f"eventkit {__version__}", "input": str(source.path.resolve()),
+            "created_by": f"eventkit {__version__}",
+            "input": printable(str(source.path.resolve())),  # HDF5 strings are UTF-8
             "input_format": source.format, "stage": stage, "config": dumps(configs),
             "sensor_width": source.width, "sensor_height": source.height, "complete": False,
         })
         for group in chain.groups:
             for name, dt in GROUP_DTYPES[group].fields.items():
                 out.create(f"{group}/{name}", dt[0])
+        out.publish()  # refused here if another process writes the same output
         window_us = int(round(configs["replay"].window_ms * 1000))
         with tqdm(total=source.n_events, desc=f"replay {source.path.name}", unit="ev",
                   unit_scale=True, disable=None if progress is None else not progress) as bar:

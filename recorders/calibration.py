@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from eventkit.errors import OutputBusyError
 from eventkit.h5out import written_atomically
 from eventkit.headmotion import analyse_head_motion, fit_camera_offset_model
 from recorders.headangle import HeadAngle
@@ -131,6 +132,6 @@ def calibrate(config: SimConfig, *, duration_s: float = 40.0, settle_s: float = 
             path.parent.mkdir(parents=True, exist_ok=True)
             with written_atomically(path) as tmp:
                 tmp.write_text(json.dumps(result))
-        except OSError:
-            pass  # no writable cache: the calibration is simply recomputed next time
+        except (OSError, OutputBusyError):  # no writable cache, or another process is
+            pass  # writing the same entry: the calibration is simply recomputed next time
     return result

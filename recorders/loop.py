@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from eventkit._version import __version__
-from eventkit.config import apply_overrides, parse_set, to_jsonable
+from eventkit.config import apply_overrides, check_numbers, parse_set, to_jsonable
 from eventkit.errors import ConfigError
 from eventkit.perception import GROUP_DTYPES, Perception, default_configs
 from eventkit.recording import RecordingWriter
@@ -73,8 +73,18 @@ class RecordConfig:
             raise ConfigError(f"--scene {self.scene}: choose one of {', '.join(SCENE_NAMES)}")
         if self.dvs not in ("clean", "realistic"):
             raise ConfigError(f"--dvs {self.dvs}: choose clean or realistic")
-        if not self.duration_s > 0:
-            raise ConfigError(f"--duration {self.duration_s}: must be positive")
+        if not 0 < self.duration_s < math.inf:
+            raise ConfigError(f"--duration {self.duration_s}: must be a positive number of "
+                              "seconds")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"--seed {self.seed}: must be an integer >= 0")
+        # Checked here, before the output exists (a bad value used to fail mid-run).
+        check_numbers("record", self, ("max_frame_us", "max_log_change", "calibration_s",
+                                       "event_flush_us", "ground_truth_every"), strict=True)
+        check_numbers("record", self, ("reach_distance_m", "change_percentile"))
+        if self.change_percentile > 100:
+            raise ConfigError(f"record.change_percentile={self.change_percentile}: must be "
+                              "at most 100")
 
 
 @dataclass
@@ -128,7 +138,7 @@ _COLUMN_DTYPES = {"t": np.int64, "joint_pos": np.float32, "joint_target": np.flo
                   "camera_quat": np.float64, "body_pos": np.float32,
                   "pole_depth": np.float64, "pole_distance": np.float64,
                   "pole_width_px": np.float32, "pole_offset_px": np.float32}
-"""dtypes of the /robot and /ground_truth columns (DESIGN.md's file table)."""
+"""dtypes of the /robot and /ground_truth columns (docs/format.md, "Simulated recordings")."""
 
 _HEAD_DTYPE = np.dtype([("t", "<i8"), ("a", "<f8")])
 
@@ -136,7 +146,7 @@ _HEAD_DTYPE = np.dtype([("t", "<i8"), ("a", "<f8")])
 class ClosedLoop:
     """The running loop; :meth:`run` drives it to an outcome, writing into ``writer``."""
 
-    def __init__(self, configs: dict[str, Any], writer: RecordingWriter):
+    def __init__(self, configs: dict[str, Any], writer: RecordingWriter | None):
         rc: RecordConfig = configs["record"]
         self.configs, self.writer, self.rc = configs, writer, rc
         self.scene = make_scene(rc.scene, rng=rc.seed)
@@ -328,18 +338,30 @@ def record(config: RecordConfig, out, *, sets=(), force: bool = False,
            progress: bool | None = None) -> RecordResult:
     """Record one closed-loop run into ``out`` (schema 1) and say how it ended.
 
-    Ctrl-C and SIGTERM stop the run and keep the file under ``out`` with ``complete=False``;
-    a SIGKILL leaves ``out.partial``, readable up to its last flush (≤ 1 s lost).
+    Ctrl-C and SIGTERM stop the run and keep the file under ``out`` with ``complete=False``
+    (before the run starts they leave nothing); any error leaves nothing; a SIGKILL leaves
+    ``out.partial``, readable up to its last flush (≤ 1 s lost).
     """
-    from tqdm import tqdm
-
     configs = resolve_configs(config, sets)
     calibration = calibrate(configs["sim"], duration_s=config.calibration_s)
     configs = apply_calibration(configs, calibration, sets)
-    writer = RecordingWriter(out, width=128, height=128, source="sim", t_offset=0,
-                             force=force, config=_config_json(configs))
-    loop = ClosedLoop(configs, writer)
-    _write_static(writer, loop, calibration)
+    loop = ClosedLoop(configs, None)  # scene, physics, renderer: if they fail, no file exists
+    loop.writer = writer = RecordingWriter(out, width=128, height=128, source="sim",
+                                           t_offset=0, force=force,
+                                           config=_config_json(configs))
+    try:
+        _write_static(writer, loop, calibration)
+        return _run(loop, config, progress)
+    except BaseException:
+        writer.discard()  # a no-op once the file is closed under its name
+        raise
+
+
+def _run(loop: ClosedLoop, config: RecordConfig, progress: bool | None) -> RecordResult:
+    """Drive ``loop`` to an outcome (Ctrl-C/SIGTERM end it as ``interrupted``), then close."""
+    from tqdm import tqdm
+
+    writer = loop.writer
     previous = signal.signal(signal.SIGTERM, _sigterm)
     started = time.perf_counter()
     bar = tqdm(total=config.duration_s, unit="sim s", desc=f"record {config.scene}",

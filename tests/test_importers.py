@@ -1,6 +1,6 @@
 """Importers: real recordings reproduce their published counts, synthetic files round-trip.
 
-Expected values come from outside the importers: the counts of ../shared/data/README.md, and
+Expected values come from outside the importers: the counts of $EVENTKIT_TEST_DATA/README.md, and
 files written here with independent code (np.savetxt, h5py, faery's encoders, a hand-packed
 AEDAT 2.0 writer that follows jAER's and v2e's layouts).
 """
@@ -79,7 +79,7 @@ def assert_events_equal(got: np.ndarray, expected: np.ndarray) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# real recordings (../shared/data/README.md)
+# real recordings ($EVENTKIT_TEST_DATA/README.md)
 # --------------------------------------------------------------------------------------------
 
 REAL = [

@@ -13,8 +13,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from eventkit.errors import EventkitError, MissingSensorSizeError, OutOfBoundsError
+from eventkit.errors import (
+    CorruptFileError,
+    EventkitError,
+    MissingSensorSizeError,
+    OutOfBoundsError,
+)
 from eventkit.events import EVENT_DTYPE
+from eventkit.schema import MAX_SENSOR_SIZE
 
 MAX_COORD = np.iinfo(np.uint16).max
 """Largest pixel coordinate an event array can hold (``x``/``y`` are uint16)."""
@@ -128,10 +134,16 @@ def resolve_size(path: pathlib.Path, what: str, file_size: tuple[int, int] | Non
     ------
     MissingSensorSizeError
         Neither the file nor the caller gives a size.
+    CorruptFileError
+        The file's size is outside 1..:data:`~eventkit.schema.MAX_SENSOR_SIZE`.
     EventkitError
         The caller's size contradicts the file's.
     """
     if file_size is not None:
+        if not all(1 <= int(v) <= MAX_SENSOR_SIZE for v in file_size):
+            raise CorruptFileError(
+                f"{path}: the file says the sensor is {file_size[0]}x{file_size[1]}, but a "
+                f"sensor side must be 1..{MAX_SENSOR_SIZE} px; the header is corrupt")
         if width is not None and (width, height) != tuple(file_size):
             raise EventkitError(
                 f"{path}: the file says the sensor is {file_size[0]}x{file_size[1]}, but "
@@ -158,7 +170,7 @@ def events_from_columns(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarr
     x, y : (N,) int ndarray
         Pixel coordinates, already in eventkit orientation.
     p : (N,) ndarray
-        Polarity; any value > 0 is ON (so 0/1, -1/+1 and booleans all work).
+        Polarity: 0/1, -1/+1 or bool; 1 is ON, 0 and -1 OFF. Other values are refused.
     path : pathlib.Path
         The file, for messages.
     first_index : int
@@ -168,6 +180,8 @@ def events_from_columns(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarr
     ------
     OutOfBoundsError
         A coordinate is negative or above 65535 (it would wrap around in uint16).
+    CorruptFileError
+        A polarity is not -1, 0 or 1 (e.g. 7: not a polarity in any convention).
     """
     for name, values in (("x", x), ("y", y)):
         if values.dtype.kind == "u" and values.dtype.itemsize <= 2:
@@ -180,6 +194,17 @@ def events_from_columns(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarr
                 f"coordinate (0..{MAX_COORD}); the file is corrupt or not in the layout it was "
                 "read as"
             )
+    if t.dtype == np.uint64 and len(t) and t.max() > np.iinfo(np.int64).max:
+        i = int(np.argmax(t > np.iinfo(np.int64).max))
+        raise CorruptFileError(f"{path}: event {first_index + i} has t={t[i]} us, beyond "
+                               "int64 µs; the file is corrupt")
+    if p.dtype.kind != "b":
+        bad = (p < -1) | (p > 1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise CorruptFileError(
+                f"{path}: event {first_index + i} has p={p[i]}, which is not a polarity "
+                "(0/1 or -1/+1); the file is corrupt or not in the layout it was read as")
     events = np.empty(len(t), dtype=EVENT_DTYPE)
     events["t"] = t
     events["x"] = x
@@ -200,9 +225,9 @@ def check_size_args(path: pathlib.Path, width: int | None, height: int | None) -
             continue
         if isinstance(value, bool) or not isinstance(value, int | np.integer):
             raise EventkitError(f"{path}: --{name} must be an integer, got {value!r}")
-        if not 1 <= value <= MAX_COORD + 1:
+        if not 1 <= value <= MAX_SENSOR_SIZE:
             raise EventkitError(
-                f"{path}: --{name} must be between 1 and {MAX_COORD + 1}, got {value}"
+                f"{path}: --{name} must be between 1 and {MAX_SENSOR_SIZE}, got {value}"
             )
 
 

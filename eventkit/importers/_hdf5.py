@@ -1,7 +1,13 @@
-"""HDF5 plumbing shared by the DSEC, v2e and eventkit importers: opening, layout, slicing."""
+"""HDF5 plumbing shared by the DSEC, v2e and eventkit importers: opening, layout, slicing.
+
+Opening and the checks of what an HDF5 input may contain (no references outside the file,
+integer 1-D event columns, storage that covers the declared length) live in
+:mod:`eventkit.h5in`, shared with :class:`eventkit.recording.Recording`.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import pathlib
 from collections.abc import Iterator
 
@@ -9,22 +15,26 @@ import h5py
 import hdf5plugin  # noqa: F401 - registers the Blosc filter DSEC files are compressed with
 import numpy as np
 
+from eventkit import h5in
 from eventkit.errors import CorruptFileError, NotARecordingError
 
 MAGIC = b"\x89HDF\r\n\x1a\n"
 """HDF5 superblock signature (at offset 0 unless the file has a user block)."""
 
-EVENT_COLUMNS = ("t", "x", "y", "p")
+INT64 = np.iinfo(np.int64)
 
 
-def open_file(path: pathlib.Path) -> h5py.File:
-    """Open ``path`` read-only, turning h5py's OSError into :class:`CorruptFileError`."""
+@contextlib.contextmanager
+def open_file(path: pathlib.Path) -> Iterator[h5py.File]:
+    """``with open_file(path) as f``: ``path`` opened read-only by
+    :func:`eventkit.h5in.open_h5` (refuses references outside the file); h5py errors in the
+    block become :class:`CorruptFileError`."""
+    f = h5in.open_h5(path)
     try:
-        return h5py.File(path, "r")
-    except OSError as e:
-        raise CorruptFileError(
-            f"{path}: HDF5 cannot open the file ({e}); it is truncated or not HDF5"
-        ) from e
+        with h5in.corrupt_on_error(path):
+            yield f
+    finally:
+        f.close()
 
 
 def layout(f: h5py.File) -> str | None:
@@ -58,36 +68,14 @@ def not_a_recording(path: pathlib.Path, f: h5py.File) -> NotARecordingError:
 
 def event_datasets(path: pathlib.Path, f: h5py.File, group: str = "events"
                    ) -> dict[str, h5py.Dataset]:
-    """The four 1-D datasets ``/events/{t,x,y,p}``, checked to have one common length."""
-    found = {}
-    for name in EVENT_COLUMNS:
-        ds = f.get(f"{group}/{name}")
-        if not isinstance(ds, h5py.Dataset):
-            raise NotARecordingError(
-                f"{path}: the dataset /{group}/{name} is missing; an event file needs "
-                f"/{group}/t, /{group}/x, /{group}/y and /{group}/p"
-            )
-        found[name] = ds
-    lengths = {name: ds.shape for name, ds in found.items()}
-    if len(set(lengths.values())) != 1 or len(found["t"].shape) != 1:
-        raise CorruptFileError(
-            f"{path}: the event datasets have different shapes ({lengths}); the file is "
-            "truncated or corrupt"
-        )
-    return found
+    """The four 1-D integer datasets ``/events/{t,x,y,p}`` of one common length, checked by
+    :func:`eventkit.h5in.event_datasets`."""
+    return h5in.event_datasets(path, f, group)
 
 
 def scalar(path: pathlib.Path, f: h5py.File, name: str, default: int | None = None) -> int:
-    """Read an integer scalar dataset such as ``/t_offset``."""
-    ds = f.get(name)
-    if ds is None:
-        if default is None:
-            raise NotARecordingError(f"{path}: the dataset /{name} is missing")
-        return default
-    try:
-        return int(np.asarray(ds[()]).reshape(-1)[0])
-    except (IndexError, TypeError, ValueError, OSError) as e:
-        raise CorruptFileError(f"{path}: /{name} is not an integer scalar ({e})") from e
+    """Read an integer scalar dataset such as ``/t_offset`` (:func:`eventkit.h5in.int_scalar`)."""
+    return h5in.int_scalar(path, f, name, default)
 
 
 def read_slices(path: pathlib.Path, datasets: dict[str, h5py.Dataset], chunk_size: int
@@ -95,21 +83,19 @@ def read_slices(path: pathlib.Path, datasets: dict[str, h5py.Dataset], chunk_siz
     """Yield ``{column: values}`` for consecutive slices of at most ``chunk_size`` rows."""
     n = len(next(iter(datasets.values())))
     for start in range(0, n, chunk_size):
-        try:
-            yield {k: ds[start:start + chunk_size] for k, ds in datasets.items()}
-        except OSError as e:
-            raise CorruptFileError(
-                f"{path}: cannot read events {start}..{start + chunk_size} ({e}); the file is "
-                "truncated or corrupt"
-            ) from e
+        yield {k: h5in.read(path, ds, np.s_[start:start + chunk_size])
+               for k, ds in datasets.items()}
 
 
-def attr_json(value: object) -> object:
-    """An HDF5 attribute value as a JSON-able Python value."""
-    if isinstance(value, bytes | np.bytes_):
-        return value.decode("utf-8", "replace")
-    if isinstance(value, np.ndarray):
-        return [attr_json(v) for v in value.tolist()]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
+def absolute_times(path: pathlib.Path, t: np.ndarray, t_offset: int, first_index: int
+                   ) -> np.ndarray:
+    """``t + t_offset`` as int64 µs, refusing sums that overflow int64 (they would wrap)."""
+    t = np.asarray(t)
+    # Python-int bounds: NumPy compares them exactly, whatever t's integer dtype.
+    bad = np.flatnonzero((t > int(INT64.max) - t_offset) | (t < int(INT64.min) - t_offset))
+    if bad.size:
+        i = int(bad[0])
+        raise CorruptFileError(
+            f"{path}: event {first_index + i} has t={int(t[i])} us, which plus "
+            f"/t_offset={t_offset} us overflows int64 µs; the file is corrupt")
+    return t.astype(np.int64) + t_offset

@@ -83,6 +83,8 @@ def read_header(path: pathlib.Path) -> Header:
     ------
     UnsupportedFormatError
         The first line is not ``#!AER-DAT2.0`` (AEDAT 1.0 and 3.x are refused here).
+    CorruptFileError
+        The file ends inside a header line.
     """
     lines = []
     offset = 0
@@ -92,6 +94,11 @@ def read_header(path: pathlib.Path) -> Header:
             # jAER stops the header at the first line that does not start with '#'.
             if not line.startswith(b"#"):
                 break
+            if not line.endswith(b"\n"):  # EOF inside a header line: jAER wrote no records
+                raise CorruptFileError(
+                    f"{path}: the file ends inside its ASCII header (header line "
+                    f"{len(lines) + 1}, from byte {offset}, has no line end): it is truncated "
+                    "before the first event record")
             offset += len(line)
             lines.append(line.rstrip(b"\r\n").decode("latin-1"))
     first = lines[0] if lines else ""

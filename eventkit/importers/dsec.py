@@ -46,7 +46,7 @@ def read_events(path: pathlib.Path, t_offset: int, chunk_size: int) -> Iterator[
         datasets = _hdf5.event_datasets(path, f)
         first = 0
         for cols in _hdf5.read_slices(path, datasets, chunk_size):
-            t = cols["t"].astype(np.int64) + t_offset
+            t = _hdf5.absolute_times(path, cols["t"], t_offset, first)
             yield events_from_columns(t, cols["x"], cols["y"], cols["p"], path=path,
                                       first_index=first)
             first += len(t)

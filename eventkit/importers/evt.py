@@ -37,11 +37,18 @@ class Header:
         ``(width, height)``.
     fields : dict of str to str
         Every ``% key value`` line (e.g. ``serial_number``, ``plugin_name``).
+    data_offset : int
+        Byte offset of the first event word (after the ``%`` lines or ``% end``).
     """
 
     version: str | None
     size: tuple[int, int] | None
     fields: dict[str, str] = field(default_factory=dict)
+    data_offset: int = 0
+
+
+WORD_BYTES = {"evt2": 4, "evt3": 2}
+"""Size of one event word: EVT 2.0 words are 32-bit, EVT 3.0 words 16-bit."""
 
 
 def read_header(path: pathlib.Path, limit: int = 1 << 20) -> Header:
@@ -51,10 +58,11 @@ def read_header(path: pathlib.Path, limit: int = 1 << 20) -> Header:
     size = None
     width = height = None
     with open(path, "rb") as f:
-        while f.tell() < limit:
+        while (offset := f.tell()) < limit:
             line = f.readline()
             if not line.startswith(b"%"):
                 break
+            offset = f.tell()
             text = line[1:].decode("latin-1").strip()
             key, _, value = text.partition(" ")
             value = value.strip()
@@ -79,7 +87,7 @@ def read_header(path: pathlib.Path, limit: int = 1 << 20) -> Header:
                 height = int(value)
     if size is None and width is not None and height is not None:
         size = (width, height)
-    return Header(version=version, size=size, fields=fields)
+    return Header(version=version, size=size, fields=fields, data_offset=offset)
 
 
 def open_evt(path: pathlib.Path, *, version: str | None = None, width: int | None = None,
@@ -104,12 +112,27 @@ def open_evt(path: pathlib.Path, *, version: str | None = None, width: int | Non
     """
     header = read_header(path)
     found = choose_version(path, header, version)
+    check_whole_words(path, found, header.data_offset)
     w, h = resolve_size(path, "Prophesee RAW header", header.size, width, height,
                         hint=SIZE_HINT)
     extra = {"version": "2.0" if found == "evt2" else "3.0", "header": header.fields}
     read = functools.partial(_read, path, found, (w, h), header.size is None)
     return EventSource(path=path, format=found, width=w, height=h, extra=extra,
                        chunk_size=chunk_size, _read=read)
+
+
+def check_whole_words(path: pathlib.Path, version: str, data_offset: int) -> None:
+    """Refuse a file that ends mid-word (faery would drop the cut word silently), as AEDAT 2.0
+    refuses a cut record."""
+    size = path.stat().st_size - data_offset
+    word = WORD_BYTES[version]
+    if size % word:
+        cut = data_offset + size - size % word
+        raise CorruptFileError(
+            f"{path}: the {size} bytes after the {version.upper()} header (from byte "
+            f"{data_offset}) are not a whole number of {word}-byte words: the file ends "
+            f"mid-word, {size % word} byte(s) from byte {cut} on; it is truncated; cut it to "
+            f"{cut} bytes to read what is there")
 
 
 def choose_version(path: pathlib.Path, header: Header, asked: str | None) -> str:

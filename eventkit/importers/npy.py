@@ -3,13 +3,14 @@
 Two layouts: a structured array with fields ``t, x, y, p`` in any order (tonic's
 ``events_struct``; other fields are ignored), or a plain ``(N, 4)`` integer array with columns
 ``t, x, y, p``. ``t`` must be integer microseconds (tonic's convention); ``p`` may be 0/1,
--1/+1 or bool. The file says nothing about the sensor size.
+-1/+1 or bool (any other value is refused). The file says nothing about the sensor size.
 """
 
 from __future__ import annotations
 
 import functools
 import pathlib
+import tokenize
 from collections.abc import Iterator
 
 import numpy as np
@@ -53,9 +54,11 @@ def load(path: pathlib.Path) -> np.ndarray:
                 "array (fields t, x, y, p) or an (N, 4) integer array"
             ) from e
         raise CorruptFileError(f"{path}: not a readable .npy file ({e})") from e
-    except (OSError, EOFError) as e:
+    except (OSError, EOFError, SyntaxError, tokenize.TokenError) as e:
+        # A cut or garbled header dict fails in NumPy's literal parser (TokenError).
         raise CorruptFileError(
-            f"{path}: cannot read the .npy file ({e}); it is truncated or corrupt"
+            f"{path}: cannot read the .npy file ({type(e).__name__}: {e}); its header or data "
+            "is truncated or corrupt"
         ) from e
     if not isinstance(array, np.ndarray):
         raise UnsupportedFormatError(f"{path}: an .npz archive, not an .npy array; extract it")
@@ -128,4 +131,4 @@ def _read(path: pathlib.Path, layout: str, chunk_size: int) -> Iterator[np.ndarr
         t, x, y, p = columns
         if p.dtype.kind == "b":
             p = p.astype(np.int8)
-        yield events_from_columns(t.astype(np.int64), x, y, p, path=path, first_index=start)
+        yield events_from_columns(t, x, y, p, path=path, first_index=start)

@@ -1,4 +1,4 @@
-"""Our own recording (schema 1, see DESIGN.md): DSEC's event layout plus eventkit attributes.
+"""Our own recording (schema 1, docs/format.md): DSEC's event layout plus eventkit attributes.
 
 A minimal reader: ``/events/*`` and ``/t_offset``, the size from the root attributes
 ``sensor_width``/``sensor_height``. The full recording reader (robot, ground truth, online
@@ -10,13 +10,14 @@ from __future__ import annotations
 import functools
 import pathlib
 
-from eventkit.errors import NotARecordingError, SchemaVersionError
+from eventkit import h5in
 from eventkit.importers import _hdf5
 from eventkit.importers._base import EventSource, resolve_size
 from eventkit.importers.dsec import read_events
+from eventkit.schema import SCHEMA_VERSION, RecordingMeta
 
-SCHEMA_VERSIONS = (1,)
-"""Schema versions this importer reads."""
+SCHEMA_VERSIONS = (SCHEMA_VERSION,)
+"""Schema versions this importer reads (checked by :meth:`RecordingMeta.from_attrs`)."""
 
 
 def open_recording(path: pathlib.Path, *, width: int | None = None, height: int | None = None,
@@ -26,8 +27,8 @@ def open_recording(path: pathlib.Path, *, width: int | None = None, height: int 
     Returns
     -------
     EventSource
-        ``extra`` holds ``schema``, ``t_offset``, and, where present, ``source``,
-        ``created_by`` and ``complete``.
+        ``extra`` holds ``schema``, ``t_offset``, ``source``, ``created_by`` and
+        ``complete`` (``"unknown"``/False where the file has none).
 
     Raises
     ------
@@ -35,28 +36,21 @@ def open_recording(path: pathlib.Path, *, width: int | None = None, height: int 
         ``eventkit_schema`` is not a version this eventkit reads.
     NotARecordingError
         ``sensor_width``/``sensor_height`` or an event dataset is missing.
+    CorruptFileError
+        An attribute or dataset breaks the rules of docs/format.md ("What an input may
+        contain").
     """
     with _hdf5.open_file(path) as f:
-        attrs = {k: _hdf5.attr_json(v) for k, v in f.attrs.items()}
-        schema = attrs.get("eventkit_schema")
-        if schema not in SCHEMA_VERSIONS:
-            raise SchemaVersionError(
-                f"{path}: eventkit_schema={schema!r}, but this eventkit reads schema "
-                f"{', '.join(map(str, SCHEMA_VERSIONS))}; upgrade eventkit"
-            )
-        for key in ("sensor_width", "sensor_height"):
-            if key not in attrs:
-                raise NotARecordingError(
-                    f"{path}: the root attribute {key} is missing; an eventkit recording must "
-                    "have sensor_width and sensor_height"
-                )
+        # The reader's own attribute rules (eventkit.schema), so import and read agree.
+        meta = RecordingMeta.from_attrs(f.attrs, where=str(path))
         datasets = _hdf5.event_datasets(path, f)
+        h5in.ms_to_idx(path, f)  # not read here, but the file must be a valid recording
         n = len(datasets["t"])
         t_offset = _hdf5.scalar(path, f, "t_offset")
-    size = (int(attrs["sensor_width"]), int(attrs["sensor_height"]))
+    size = (meta.sensor_width, meta.sensor_height)
     w, h = resolve_size(path, "eventkit recording", size, width, height)
-    extra = {"schema": schema, "t_offset": t_offset}
-    extra.update({k: attrs[k] for k in ("source", "created_by", "complete") if k in attrs})
+    extra = {"schema": meta.schema, "t_offset": t_offset, "source": meta.source,
+             "created_by": meta.created_by, "complete": meta.complete}
     read = functools.partial(read_events, path, t_offset)
     return EventSource(path=path, format="eventkit", width=w, height=h, extra=extra,
                        chunk_size=chunk_size, num_events=n, _read=read)

@@ -26,6 +26,9 @@ from eventkit.importers._base import MAX_COORD, EventSource, events_from_columns
 _EXACT_LIMIT_S = 1e6
 """Below this magnitude (s), float64 seconds times 1e6 rounds to the exact microsecond."""
 
+MAX_SECONDS = 9.2e12
+"""Largest |t| (s) read: int64 µs end at 9.22e12 s (292,000 years); beyond, t is refused."""
+
 
 def first_line(text: str) -> tuple[int, list[str]] | None:
     """The first line that is neither blank nor a ``#`` comment: (0-based index, tokens)."""
@@ -67,6 +70,8 @@ def _line_problem(tokens: list[str]) -> str | None:
         return f"t={tokens[0]!r} is not a number of seconds"
     if not math.isfinite(t):
         return f"t={tokens[0]!r} is not a finite number of seconds"
+    if abs(t) >= MAX_SECONDS:
+        return f"t={tokens[0]!r} s is beyond int64 microseconds (|t| < {MAX_SECONDS:g} s)"
     for name, tok in zip("xy", tokens[1:3], strict=True):
         try:
             v = int(tok)
@@ -187,6 +192,8 @@ def seconds_to_us(t: np.ndarray) -> np.ndarray:
     seconds = t.astype(np.float64)
     if not np.isfinite(seconds).all():
         raise ValueError("timestamp is not finite")
+    if np.abs(seconds).max() >= MAX_SECONDS:
+        raise ValueError("timestamp beyond int64 microseconds")
     if np.abs(seconds).max() < _EXACT_LIMIT_S:
         return np.rint(seconds * 1e6).astype(np.int64)
     micro = decimal.Decimal(1_000_000)

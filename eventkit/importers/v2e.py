@@ -16,7 +16,8 @@ from collections.abc import Iterator
 import h5py
 import numpy as np
 
-from eventkit.errors import CorruptFileError, UnsupportedFormatError
+from eventkit import h5in
+from eventkit.errors import UnsupportedFormatError
 from eventkit.importers import _hdf5
 from eventkit.importers._base import EventSource, events_from_columns, resolve_size
 
@@ -31,6 +32,7 @@ def _dataset(path: pathlib.Path, f: h5py.File) -> h5py.Dataset:
                     f"{path}: /{name} has dtype {ds.dtype}; v2e writes uint32 (t in µs), and "
                     "float columns cannot be told apart from seconds"
                 )
+            h5in.check_allocated(path, ds)
             return ds
     raise _hdf5.not_a_recording(path, f)
 
@@ -66,9 +68,6 @@ def _read(path: pathlib.Path, name: str, chunk_size: int) -> Iterator[np.ndarray
     with _hdf5.open_file(path) as f:
         ds = f[name]
         for start in range(0, ds.shape[0], chunk_size):
-            try:
-                rows = ds[start:start + chunk_size]
-            except OSError as e:
-                raise CorruptFileError(f"{path}: cannot read /{name} rows {start}.. ({e})") from e
-            yield events_from_columns(rows[:, 0].astype(np.int64), rows[:, 1], rows[:, 2],
+            rows = h5in.read(path, ds, np.s_[start:start + chunk_size])
+            yield events_from_columns(rows[:, 0], rows[:, 1], rows[:, 2],
                                       rows[:, 3], path=path, first_index=start)
