@@ -1,4 +1,4 @@
-"""Pinhole camera model of the DVS (DESIGN.md, "Conventions")."""
+"""Pinhole camera model of the DVS (docs/design.md, "Units and coordinates")."""
 
 from __future__ import annotations
 

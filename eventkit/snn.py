@@ -7,7 +7,7 @@ at ``decay_per_ms``, an ON event adds +1 and an OFF event -1, and when ``|v|`` r
 ``threshold`` the neuron emits a spike ``(t, theta, rho, sign v)`` and it and its 7x7
 neighbourhood are reset to 0 (local inhibition).
 
-The arithmetic is fixed exactly (see ``docs/snn.md`` and DESIGN.md), because the network is
+The arithmetic is fixed exactly (see ``docs/snn.md`` and ``docs/design.md``), because the network is
 chaotic: potentials are integers, in units of ``1/scale`` of the paper's unit, where ``scale``
 is the smallest integer that makes the input, the leak per microsecond and the threshold
 integers (10,000 for the paper's values: input 10,000, leak 3 per µs, threshold 400,000).
@@ -114,7 +114,7 @@ class SNNConfig:
 
     refractory_us: int = 0
     """Refractory period, µs: a neuron that fired ignores its input for this long (the
-    paper's background section describes one but gives no value; DESIGN.md: default 0)."""
+    paper's background section describes one but gives no value; ours: default 0)."""
 
     def __post_init__(self) -> None:
         _check_number("threshold", self.threshold, minimum=0.0, strict=True)
@@ -603,7 +603,7 @@ def reference_hough(events: np.ndarray, config: SNNConfig | None = None, *,
                     return_potentials: bool = False):
     """The Hough network in plain Python: slow, simple, the oracle for :class:`HoughSNN`.
 
-    Follows Algorithm 1 and DESIGN.md literally, one event and one angle at a time, with
+    Follows Algorithm 1 and docs/snn.md literally, one event and one angle at a time, with
     Python integers (no overflow) for the potentials and a separate ``t_last`` per neuron.
 
     Parameters

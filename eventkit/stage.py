@@ -3,7 +3,16 @@
 A stage holds a frozen config and an explicit state made by :meth:`Stage.reset`. Feeding a
 stream whole or cut into chunks gives identical outputs:
 
->>> # out = np.concatenate([stage.process(c) for c in chunks] + [stage.finish()])
+>>> from eventkit.snn import HoughSNN
+>>> from eventkit.synthetic import moving_edges_with_noise
+>>> events = moving_edges_with_noise(20_000, rng=0)
+>>> stage = HoughSNN()
+>>> whole = np.concatenate([stage.process(events), stage.finish()])
+>>> stage.reset()                                  # the same as a new HoughSNN()
+>>> chunks = np.array_split(events, 7)
+>>> out = np.concatenate([stage.process(c) for c in chunks] + [stage.finish()])
+>>> out.tobytes() == whole.tobytes()
+True
 
 ``process`` never modifies its input and returns arrays that share no memory with the
 state.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -15,7 +16,7 @@ from eventkit.benchmarks.io import generated_stream
 from eventkit.recording import RecordingWriter
 
 _MEMORY_PROBE = textwrap.dedent("""
-    import json, sys, threading, time
+    import json, statistics, sys, threading, time
     from pipelines.replay import replay_file
 
     def rss():
@@ -40,7 +41,10 @@ _MEMORY_PROBE = textwrap.dedent("""
                         force=True)
         times.append(time.perf_counter() - start)
     done.set()
-    print(json.dumps({"events": r.events, "first": times[0], "seconds": min(times),
+    warm = times[1:] or times  # the median and spread of the rounds after the first
+    print(json.dumps({"events": r.events, "first": times[0],
+                      "seconds": statistics.median(warm), "seconds_min": min(warm),
+                      "seconds_max": max(warm), "rounds": len(warm), "all_seconds": warm,
                       "duration_s": r.duration_s, "peak_rss_increase": peak[0]}))
 """)
 
@@ -84,7 +88,9 @@ def _steal_percent(before, after) -> float | None:
 def _scaling(paths: list[str], tmp: Path, workers: int, rounds: int) -> list[dict]:
     """The suite through ``eventkit replay`` on each executor, as a user runs it: a fresh
     process per run. Executors alternate within each round so that a slow spell of a shared
-    machine hits them alike; the best of ``rounds`` counts (as timeit does)."""
+    machine hits them alike; each row gives the median of ``rounds`` (``seconds``, and the
+    speed-up is the ratio of medians), the spread (``seconds_min``, ``seconds_max``) and
+    every round (``all_seconds``)."""
     runs: dict[str, list[tuple[float, float | None]]] = {}
     for _ in range(rounds):
         for executor in ("serial", "processes", "dask"):
@@ -96,25 +102,30 @@ def _scaling(paths: list[str], tmp: Path, workers: int, rounds: int) -> list[dic
             seconds = time.perf_counter() - start
             runs.setdefault(executor, []).append((seconds, _steal_percent(before,
                                                                           _cpu_times())))
-    best = {executor: min(r, key=lambda run: run[0]) for executor, r in runs.items()}
-    return [{"benchmark": "replay",
-             "measure": f"{len(paths)} recordings, eventkit replay --executor {executor}",
-             "workers": 1 if executor == "serial" else workers, "seconds": seconds,
-             "rounds": rounds, "all_seconds": [r[0] for r in runs[executor]],
-             "cpu_steal_percent": steal,
-             "speedup_vs_serial": best["serial"][0] / seconds}
-            for executor, (seconds, steal) in best.items()]
+    median = {executor: statistics.median(run[0] for run in r) for executor, r in runs.items()}
+    rows = []
+    for executor, r in runs.items():
+        seconds = [run[0] for run in r]
+        steal = [run[1] for run in r if run[1] is not None]
+        rows.append({"benchmark": "replay",
+                     "measure": f"{len(paths)} recordings, eventkit replay --executor {executor}",
+                     "workers": 1 if executor == "serial" else workers,
+                     "seconds": median[executor], "seconds_min": min(seconds),
+                     "seconds_max": max(seconds), "rounds": rounds, "all_seconds": seconds,
+                     "cpu_steal_percent": statistics.median(steal) if steal else None,
+                     "speedup_vs_serial": median["serial"] / median[executor]})
+    return rows
 
 
 def _machine_ceiling(paths: list[str], tmp: Path) -> dict:
     """How much ``len(paths)`` replays at once slow each other on this machine (shared caches,
     memory, the hypervisor): each replay alone, then all at once, in warm processes. No
-    executor can scale better than ``len(paths) × alone / together``. Best of 3 replays each
-    (the first of a process pays lazy set-up)."""
+    executor can scale better than ``len(paths) × alone / together``. Each replay's time is
+    the median of 3 rounds after a first one (which pays lazy set-up)."""
     alone = _replay_memory(Path(paths[0]), "all", tmp / "alone.replay.h5",
-                           repeats=3)["seconds"]
+                           repeats=4)["seconds"]
     procs = [subprocess.Popen([sys.executable, "-c", _MEMORY_PROBE, p, "all",
-                               str(tmp / f"together{i}.replay.h5"), "3"],
+                               str(tmp / f"together{i}.replay.h5"), "4"],
                               stdout=subprocess.PIPE, text=True)
              for i, p in enumerate(paths)]
     together = [json.loads(proc.communicate()[0].strip().splitlines()[-1])["seconds"]
@@ -131,19 +142,21 @@ def _machine_ceiling(paths: list[str], tmp: Path) -> dict:
 def run(duration_s: float = 60.0, *, copies: int = 4, large_events: int = 50_000_000,
         workers: int = 2, rounds: int = 3) -> list[dict]:
     """Replay a recorded paper case (RTF, memory), a suite on 1 and ``workers`` workers
-    (best of ``rounds``), and a large generated file (memory bounded by the window, not
-    the file)."""
+    (median and spread of ``rounds``), and a large generated file (memory bounded by the
+    window, not the file)."""
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         suite = tmp / "suite"
         suite.mkdir()
         _record(suite / "case2-0.h5", duration_s)
-        one = _replay_memory(suite / "case2-0.h5", "all", tmp / "one.replay.h5", repeats=3)
+        one = _replay_memory(suite / "case2-0.h5", "all", tmp / "one.replay.h5", repeats=4)
         size = (suite / "case2-0.h5").stat().st_size
         rows.append({"benchmark": "replay", "measure": f"paper case 2, {duration_s:.0f} s, "
-                     "--stage all (best of 3)", "events": one["events"],
-                     "seconds": one["seconds"], "first_run_seconds": one["first"],
+                     "--stage all", "events": one["events"],
+                     "seconds": one["seconds"], "seconds_min": one["seconds_min"],
+                     "seconds_max": one["seconds_max"], "rounds": one["rounds"],
+                     "all_seconds": one["all_seconds"], "first_run_seconds": one["first"],
                      "real_time_factor": one["duration_s"] / one["seconds"],
                      "peak_rss_increase_bytes": one["peak_rss_increase"], "file_bytes": size})
         for k in range(1, copies):

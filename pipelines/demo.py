@@ -2,7 +2,8 @@
 
 First a quick synthetic DVS128 stream of a pole that swings sideways while its width grows
 is replayed and scored against the generator's ground truth, and the real pen recording of
-``../shared/data`` (when present) goes through the same pipeline. Then the main job: the
+``$EVENTKIT_TEST_DATA`` (by default ``../shared/data`` beside the checkout; when present)
+goes through the same pipeline. Then the main job: the
 closed-loop recorder drives the snake in the paper's case 2 until it reaches the pole, and
 the recording is replayed through the whole perception chain.
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -27,7 +29,10 @@ from pipelines.replay import replay_file
 
 SLOT_US = 50_000
 REPO = Path(__file__).resolve().parents[1]
-PEN = REPO.parent / "shared" / "data" / "dvs128_pen_sweeps.aedat"
+DATA = Path(os.environ.get("EVENTKIT_TEST_DATA") or os.environ.get("EVENTKIT_SHARED_DATA")
+            or REPO.parent / "shared" / "data")
+"""The real recordings, found as the tests find them (README.md, Quick start)."""
+PEN = DATA / "dvs128_pen_sweeps.aedat"
 
 
 def approach_truth(duration_s: float, *, swing_hz: float = 0.32, swing_px: float = 25.0):

@@ -8,7 +8,7 @@ fits Eq. 5, ``y = a·sin θ_head + b``, for the controller's camera offset. In t
 :func:`eventkit.headmotion.analyse_head_motion` (frequency, amplitude, reconstruction) and fits
 ``(a, b)`` with :func:`eventkit.headmotion.fit_camera_offset_model` against
 ``/robot/head_angle``. :func:`headmotion_group` returns the attributes and datasets of the
-replay file's ``/headmotion`` group (DESIGN.md).
+replay file's ``/headmotion`` group (docs/format.md).
 
 Notes
 -----

@@ -42,7 +42,10 @@ SLOT_US = 50_000
 """The time slot of every detector here, µs (the default ``slot_ms`` of 50 ms)."""
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = Path(os.environ.get("EVENTKIT_SHARED_DATA", REPO.parent / "shared" / "data"))
+SHARED_DATA = Path(os.environ.get("EVENTKIT_TEST_DATA") or os.environ.get("EVENTKIT_SHARED_DATA")
+                   or REPO.parent / "shared" / "data")
+"""The real recordings, found as the tests find them: ``$EVENTKIT_TEST_DATA`` (older name
+``$EVENTKIT_SHARED_DATA``), by default ``../shared/data`` beside the checkout."""
 PEN_RECORDING = SHARED_DATA / "dvs128_pen_sweeps.aedat"
 
 DETECTORS: dict[str, tuple[str, PoleConfig]] = {

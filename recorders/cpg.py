@@ -64,26 +64,26 @@ class CPGConfig:
     """
 
     frequency_hz: float = 0.32
-    """Oscillation frequency of the lateral joints, Hz (DESIGN.md prototype: 0.32 Hz gave the
-    paper's head swing at 0.319 Hz)."""
+    """Oscillation frequency of the lateral joints, Hz (the prototype, docs/design.md: 0.32 Hz
+    gave the paper's head swing at 0.319 Hz)."""
     lateral_amplitude_deg: float = 60.0
-    """Amplitude of the lateral joints at the tail, deg (DESIGN.md prototype)."""
+    """Amplitude of the lateral joints at the tail, deg (the prototype, docs/design.md)."""
     dorsal_amplitude_deg: float = 5.0
-    """Amplitude of the dorsal joints at the tail, deg (DESIGN.md prototype)."""
+    """Amplitude of the dorsal joints at the tail, deg (the prototype, docs/design.md)."""
     phase_lag_rad: float = math.pi / 6
-    """Phase lag λ per joint (per module), rad (DESIGN.md prototype: π/6). The lateral wave
-    travels head to tail; lateral joints, two modules apart, are 2λ apart."""
+    """Phase lag λ per joint (per module), rad (the prototype, docs/design.md: π/6). The
+    lateral wave travels head to tail; lateral joints, two modules apart, are 2λ apart."""
     dorsal_phase_rad: float = math.pi
     """Phase ψ_d of the dorsal wave against twice the lateral phase, rad (ours, measured:
     ψ_d = 0 and π/2 crawl backwards at 0.009 and 0.014 m/s, 3π/2 forwards at 0.034 m/s,
     π forwards at 0.039 m/s, the prototype's speed; docs/simulator.md)."""
     amplitude_head_ratio: float = 0.5
     """Amplitude of joint 1 as a fraction of the tail's, growing linearly to 1 at joint 15
-    (ours; DESIGN.md says only "growing head to tail". Measured: 0.5 gives the prototype's
+    (ours; the prototype says only "growing head to tail". Measured: 0.5 gives the prototype's
     0.039 m/s and ±21° head yaw with a 0.105 m head swing; 0.3 swings ≈ 0.08 m, 0.7 ≈ 0.16 m;
     docs/simulator.md)."""
     turn_offset_deg: float = 7.0
-    """Lateral offset for a turn command ±1, deg (DESIGN.md prototype: ±7° turns at
+    """Lateral offset for a turn command ±1, deg (the prototype, docs/design.md: ±7° turns at
     2–4 °/s)."""
     convergence_rate: float = 5.0
     """``a`` of the amplitude and offset dynamics, 1/s (ours; Ijspeert 2007 used 20 for a

@@ -1,6 +1,6 @@
 """Head stabilisation: small functions that correct the CPG's target for joint 1.
 
-The slithering gait swings the head, and the DVS with it. Three options (DESIGN.md, "The
+The slithering gait swings the head, and the DVS with it. Three options (docs/design.md, "The
 simulator"), selected by ``SimConfig.head_stabilisation``:
 
 ``"none"``
@@ -112,7 +112,7 @@ class HeadStabiliser:
     ----------
     mode : {"none", "kinematic", "gyro"}
     lowpass_s : float
-        Gyro: time constant of the heading low-pass, s (DESIGN.md: 3 s).
+        Gyro: time constant of the heading low-pass, s (the prototype, docs/design.md: 3 s).
     gain : float
         Gyro: feedback gain (ours: 1, a full correction per tick, the servo's own dynamics
         smoothing it).

@@ -3,7 +3,7 @@
 :class:`Physics` wraps an ``MjModel``/``MjData`` pair of :func:`recorders.snake.build_model`
 and exposes what a recorder needs by name — the DVS pose, head yaw, joint angles, body
 positions, centre of mass — each a fresh copy, so that holding one never aliases MuJoCo's
-buffers (dm_control's ``Physics`` named views, STYLE.md item 6).
+buffers (dm_control's ``Physics`` named views; docs/design.md, "Conventions of the code").
 
 :class:`SnakeSim` is the loop a closed-loop recorder drives: ``sim.step(command)`` advances one
 control tick (CPG → head stabilisation → servo targets → physics steps) and returns a
@@ -219,9 +219,9 @@ class SimConfig:
     """Control tick, s: CPG and stabiliser update, then ``control_dt / timestep`` physics
     steps (ours: one 2 ms physics step, so a recorder can render at any multiple)."""
     head_stabilisation: str = "none"
-    """``none``, ``kinematic`` (Bing) or ``gyro`` (DESIGN.md; see :mod:`recorders.gait`)."""
+    """``none``, ``kinematic`` (Bing) or ``gyro`` (docs/design.md; see :mod:`recorders.gait`)."""
     gyro_lowpass_s: float = 3.0
-    """Gyro stabiliser: time constant of the heading low-pass, s (DESIGN.md)."""
+    """Gyro stabiliser: time constant of the heading low-pass, s (the prototype, docs/design.md)."""
     gyro_gain: float = 1.0
     """Gyro stabiliser: feedback gain (ours)."""
     gyro_turn_lead_deg: float = 8.4

@@ -15,10 +15,10 @@ is ``(w, x, y, z)`` of the camera frame in the computer-vision convention: ``x``
 ``y`` = image down, ``z`` = the optical axis (forward). (MuJoCo's own camera frame has ``y`` up
 and looks along ``−z``; :mod:`recorders.physics` converts.)
 
-Image coordinates: continuous, in px from the top-left corner, so the pixel with index ``i``
-covers ``[i, i+1)`` and the optical axis is at column 64.0, row 64.0 (``eventkit.camera``'s
-``cx``). An edge at column 88.3 lights the pixel with index 88; a detector that reports pixel
-indices reads about 0.5 px less than these columns.
+Image coordinates: px from the top-left, in pixel-index coordinates as the events carry
+them (the centre of pixel ``i`` is at ``i``), so the optical axis is at column 63.5, row 63.5
+(``eventkit.camera.Camera``'s ``cx``, ``cy``), and a detector's columns compare with these
+directly.
 """
 
 from __future__ import annotations
@@ -62,8 +62,8 @@ class Pole:
     y: float
     """Axis position, m (paper, Sect. 6: 1.550)."""
     radius: float = 0.05
-    """Radius, m (ours: the paper gives none; 0.05 m gives DESIGN.md's measured widths, ≈ 4 px
-    at 2.5 m and 20 px at 0.5 m, since w ≈ f·2r/d = 100.5·0.1/d)."""
+    """Radius, m (ours: the paper gives none; 0.05 m gives the widths the prototype measured,
+    ≈ 4 px at 2.5 m and 20 px at 0.5 m, since w ≈ f·2r/d = 100.5·0.1/d; docs/design.md)."""
     height: float = 2.4
     """Height, m (paper, Sect. 6 gives the pole's position as (x, y, 1.200); V-REP reports an
     object's centre, so a pole standing on the floor with its centre at 1.2 m is 2.4 m tall —
@@ -90,7 +90,7 @@ class Floor:
     -----
     A DVS sees the floor at a grazing angle from 4.6 cm: every tile edge ahead of the robot
     projects to a line through the vanishing point, and the one straight ahead is vertical,
-    like a pole's edge. With a high-contrast checker, DESIGN.md measured ≈ 210 kev/s and
+    like a pole's edge. With a high-contrast checker, the prototype measured ≈ 210 kev/s and
     ≈ 700 k SNN spikes in 20 s from the floor alone. Indoor floors are mostly low-contrast, so
     the default is tiles of 0.5 m whose log-intensity step, ln(0.50/0.46) ≈ 0.08, is well
     under the DVS's 0.2 contrast threshold: tile edges fire only pixels whose threshold
@@ -117,7 +117,8 @@ class Floor:
     def named(cls, kind: str) -> Floor:
         """The default floor of each kind: ``plain``, ``tiles`` or ``checker``.
 
-        ``checker`` is high contrast (0.8/0.2, 0.25 m squares), the kind DESIGN.md measured.
+        ``checker`` is high contrast (0.8/0.2, 0.25 m squares), the kind the prototype
+        measured (docs/design.md).
         """
         if kind == "plain":
             return cls(kind="plain", rgb1=_rgb(0.5), rgb2=_rgb(0.5))

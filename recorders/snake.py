@@ -1,20 +1,21 @@
-"""The snake robot as MJCF text, built by a function (STYLE.md item 6).
+"""The snake robot as MJCF text, built by a function (docs/design.md, "Conventions of the code").
 
 :func:`snake_mjcf` returns the model as XML text that can be read, diffed and parsed without
 simulating; :func:`build_model` compiles it. The robot follows the paper (Sect. 3): a head
 module carrying the DVS128 and 15 actuated modules, joints alternating lateral (yaw) and
 dorsal (pitch), each with 180° of travel, position servos. The physical parameters are those of
-the measured MuJoCo prototype in DESIGN.md ("The simulator").
+the measured MuJoCo prototype (docs/design.md, "The simulator").
 
 Notes
 -----
-World frame: metres, z up; the robot starts heading +y (DESIGN.md, "Conventions"). Every body's
-local frame has ``x`` to the robot's right, ``y`` forward (toward the head), ``z`` up, and its
-origin at the module's centre. Joint ``k`` (1…15, head to tail) sits at the front end of module
-``k``, between it and module ``k−1`` (module 0 is the head). Odd joints are lateral (axis
-``z``): a positive angle turns module ``k`` counter-clockwise (seen from above) relative to
-module ``k−1``. Even joints are dorsal (axis ``x``): a positive angle lifts the front of
-module ``k`` relative to module ``k−1``'s axis, i.e. bends the tail down.
+World frame: metres, z up; the robot starts heading +y (docs/design.md, "Units and
+coordinates"). Every body's local frame has ``x`` to the robot's right, ``y`` forward (toward
+the head), ``z`` up, and its origin at the module's centre. Joint ``k`` (1…15, head to tail)
+sits at the front end of module ``k``, between it and module ``k−1`` (module 0 is the head).
+Odd joints are lateral (axis ``z``): a positive angle turns module ``k`` counter-clockwise
+(seen from above) relative to module ``k−1``. Even joints are dorsal (axis ``x``): a positive
+angle lifts the front of module ``k`` relative to module ``k−1``'s axis, i.e. bends the tail
+down.
 
 The DVS is the MuJoCo camera :data:`CAMERA_NAME` at the head's front, on top of its axis: its
 optical axis is the head's ``+y``, its image up the head's ``+z``; ``fovy`` is the DVS128's
@@ -101,27 +102,27 @@ class SnakeConfig:
     """
 
     radius: float = 0.025
-    """Capsule radius of every module, m (DESIGN.md, prototype)."""
+    """Capsule radius of every module, m (the prototype, docs/design.md)."""
     pitch: float = 0.08
-    """Distance between consecutive joints (module length), m (DESIGN.md, prototype)."""
+    """Distance between consecutive joints (module length), m (the prototype, docs/design.md)."""
     module_mass: float = 0.15
-    """Mass of every module, the head included, kg (DESIGN.md, prototype)."""
+    """Mass of every module, the head included, kg (the prototype, docs/design.md)."""
     kp: float = 10.0
-    """Position-servo gain, N·m/rad (DESIGN.md, prototype)."""
+    """Position-servo gain, N·m/rad (the prototype, docs/design.md)."""
     max_torque: float = 3.0
-    """Servo torque limit, ± N·m (DESIGN.md, prototype)."""
+    """Servo torque limit, ± N·m (the prototype, docs/design.md)."""
     damping: float = 0.2
-    """Joint damping, N·m·s/rad (DESIGN.md, prototype)."""
+    """Joint damping, N·m·s/rad (the prototype, docs/design.md)."""
     armature: float = 0.01
-    """Joint armature (reflected rotor inertia), kg·m² (DESIGN.md, prototype)."""
+    """Joint armature (reflected rotor inertia), kg·m² (the prototype, docs/design.md)."""
     joint_range_deg: float = 90.0
     """Joint travel, ± deg (paper, Sect. 3: "allowed 180° rotation")."""
     friction: float = 0.6
-    """Isotropic sliding friction coefficient, snake and floor (DESIGN.md, prototype)."""
+    """Isotropic sliding friction coefficient, snake and floor (the prototype, docs/design.md)."""
     timestep: float = 0.002
-    """Physics step, s (DESIGN.md, prototype: 2 ms)."""
+    """Physics step, s (the prototype, docs/design.md: 2 ms)."""
     integrator: str = "implicitfast"
-    """MuJoCo integrator (DESIGN.md, prototype)."""
+    """MuJoCo integrator (the prototype, docs/design.md)."""
     self_collision: bool = True
     """Whether non-adjacent modules collide with each other (ours: the real robot's do;
     adjacent modules never collide, MuJoCo excludes parent–child pairs)."""
@@ -139,7 +140,7 @@ class SnakeConfig:
     heading_start_deg: float = 0.0
     """Initial heading, deg counter-clockwise from +y (paper: the robot faces +y)."""
     shadows: bool = False
-    """Render shadows (DESIGN.md: off, ``shadowsize=0``: shadows multiply the frame cost)."""
+    """Render shadows (off, ``shadowsize=0``: shadows multiply the frame cost; docs/design.md)."""
 
     def __post_init__(self):
         for name in ("radius", "pitch", "module_mass", "kp", "max_torque", "timestep"):

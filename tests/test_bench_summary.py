@@ -10,11 +10,16 @@ def test_summary_has_one_line_per_benchmark_and_the_machine():
         {"benchmark": "io", "measure": "write", "events_per_s": 40.6e6, "machine": "M"},
         {"benchmark": "snn", "implementation": "numba", "events_per_s": 4.52e6,
          "speedup_vs_reference": 334.0, "machine": "M"},
+        {"benchmark": "snn", "implementation": "opencv", "events_per_s": 5.0e6,
+         "speedup_vs_reference": 400.0, "seconds": 0.4, "seconds_min": 0.32,
+         "seconds_max": 0.5, "rounds": 3, "machine": "M"},
+        {"benchmark": "replay", "measure": "paper case 2", "real_time_factor": 20.0,
+         "seconds": 3.0, "seconds_min": 2.5, "seconds_max": 4.0, "rounds": 3, "machine": "M"},
         {"benchmark": "replay", "measure": "4 recordings, processes", "workers": 2,
          "seconds": 7.4, "speedup_vs_serial": 1.61, "machine": "M"},
         {"benchmark": "replay", "measure": "4 recordings, serial", "workers": 1,
-         "seconds": 11.9, "speedup_vs_serial": 1.0, "rounds": 3, "cpu_steal_percent": 2.4,
-         "machine": "M"},
+         "seconds": 11.9, "seconds_min": 11.5, "seconds_max": 12.25, "speedup_vs_serial": 1.0,
+         "rounds": 3, "cpu_steal_percent": 2.4, "machine": "M"},
         {"benchmark": "replay", "measure": "2 replays at once vs alone", "workers": 2,
          "parallel_efficiency": 0.875, "ceiling_speedup": 1.75, "machine": "M"},
     ]
@@ -22,9 +27,13 @@ def test_summary_has_one_line_per_benchmark_and_the_machine():
     assert text[:2] == ["| benchmark | measured |", "| --- | ---: |"]
     assert "| I/O: write | 40.6 M events/s |" in text
     assert "| Hough: numba | 4.52 M events/s (334x the reference) |" in text
+    # timed in rounds: the median, and the range over the rounds (a rate: 1/seconds)
+    assert ("| Hough: opencv | 5 M events/s (400x the reference; median of 3 rounds, 4–6.25) |"
+            in text)
+    assert "| replay: paper case 2 | 20.0x real time (median of 3 rounds, 15.0–24.0x) |" in text
     assert "| replay: 4 recordings, processes (2 worker(s)) | 7.40 s, 1.61x serial |" in text
-    assert ("| replay: 4 recordings, serial (1 worker(s), best of 3) | 11.90 s, 1.00x serial, "
-            "CPU steal 2 % |") in text
+    assert ("| replay: 4 recordings, serial (1 worker(s), median of 3) | 11.90 s "
+            "(11.50–12.25 s), 1.00x serial, CPU steal 2 % |") in text
     assert ("| replay: 2 replays at once vs alone | parallel efficiency 0.88: at most 1.75x "
             "with 2 workers |") in text
     assert text[-1] == "Machine: M."

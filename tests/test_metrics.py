@@ -140,14 +140,14 @@ def test_command_agreement_by_hand():
 def test_headmotion_metrics_by_hand():
     # a 0.1 m sinusoid at 0.33 Hz, 4 periods, on top of a 5 mm/s drift: √2·RMS after
     # removing the drift is 0.1 m; the gait says 0.32 Hz -> +3.125 %; a reconstruction off by
-    # a constant 1 cm has an RMS error of 0.01 m
+    # a constant 1 cm leaves a fit residual of 0.01 m RMS
     t = np.arange(0, int(4 / 0.33 * 1e6), 10_000)
     y = 0.1 * np.sin(2 * np.pi * 0.33 * t * 1e-6) + 0.005 * t * 1e-6
     r = headmotion_metrics(0.33, 0.099, t, y + 0.01, t, y, gait_frequency=0.32)
     assert r["headmotion_frequency_rel_err"] == pytest.approx(0.01 / 0.32)
     assert r["headmotion_amplitude_truth_m"] == pytest.approx(0.1, rel=0.02)
-    assert r["headmotion_amplitude_rel_err"] == pytest.approx(-0.01, abs=0.02)
-    assert r["headmotion_rms_err_m"] == pytest.approx(0.01)
+    assert r["headmotion_fit_residual_amplitude_rel"] == pytest.approx(-0.01, abs=0.02)
+    assert r["headmotion_fit_residual_rms_m"] == pytest.approx(0.01)
 
 
 def test_no_ground_truth_is_an_error(tmp_path):
@@ -174,7 +174,7 @@ EXPECTED_KEYS = {
     "depth_robust_abs_err_median_m", "depth_robust_rel_err_median",
     "depth_paper_approach_abs_err_median_m", "depth_robust_approach_rel_err_median",
     "headmotion_frequency_hz", "headmotion_amplitude_m", "gait_frequency_hz",
-    "headmotion_frequency_rel_err", "headmotion_amplitude_rel_err", "control_agreement",
+    "headmotion_frequency_rel_err", "headmotion_fit_residual_amplitude_rel", "control_agreement",
     "control_identical",
 }
 
@@ -286,7 +286,8 @@ def test_headmotion_taken_from_the_replay_group(short_recording, short_replay, t
     assert r["headmotion_frequency_hz"] == 0.33
     assert r["headmotion_frequency_rel_err"] == pytest.approx(0.01 / 0.32)
     assert r["headmotion_amplitude_m"] == attrs["amplitude_m"]
-    assert r["headmotion_rms_err_m"] == pytest.approx(attrs["rms_residual_m"], rel=1e-9)
+    assert r["headmotion_fit_residual_rms_m"] == pytest.approx(attrs["rms_residual_m"],
+                                                               rel=1e-9)
 
 
 def test_mismatched_pair_is_refused(short_replay, tmp_path):

@@ -52,7 +52,7 @@ def test_egl_frame_shows_the_pole_right_of_centre(case2, egl):
     assert frame.shape == (128, 128) and frame.dtype == np.float32
     assert 0.0 <= frame.min() and frame.max() <= 1.0
     left, right = dark_run(frame[ROW])
-    gt = case2.ground_truth  # 86.1 … 90.3 px at the start
+    gt = case2.ground_truth  # 85.6 … 89.8 px at the start
     assert (left + right) / 2 > 64 + 20  # right of centre
     assert abs((left + right) / 2 - gt.offset_px) < 1.0
     assert abs((right - left) - gt.width_px) <= 1.0
@@ -79,8 +79,8 @@ def test_raycast_agrees_on_a_checker_floor_while_moving():
     assert abs((left + right) / 2 - gt.offset_px) < 1.0
     try:
         egl = Renderer(sim.model)
-    except RendererUnavailableError:
-        return
+    except RendererUnavailableError as e:  # the ray caster's half was checked above
+        pytest.skip(f"no EGL to compare the ray caster with: {e}")
     a = egl.render(sim.physics.data)
     egl.close()
     # the floor's tiles line up (box filter vs mipmaps: differences only at edges, far off)

@@ -167,6 +167,6 @@ def test_ground_truth_from_the_simulated_camera():
     assert gt.depth == pytest.approx(1.550 + 0.920)
     assert gt.distance == pytest.approx(math.hypot(0.574 + 0.021, 2.47))
     assert gt.offset_px == pytest.approx(CX + F * 0.595 / 2.47, abs=0.05)  # 87.7: right
-    assert 4.0 < gt.width_px < 4.3  # DESIGN: ≈ 4 px at 2.5 m
+    assert 4.0 < gt.width_px < 4.3  # the prototype (docs/design.md): ≈ 4 px at 2.5 m
     gt1 = pole_ground_truth(ph.camera_pos, ph.camera_quat, make_scene("paper-case1").pole)
     assert gt1.offset_px == pytest.approx(CX - F * 0.553 / 2.47, abs=0.05)  # left

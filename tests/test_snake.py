@@ -151,7 +151,7 @@ def test_head_yaw_without_stabilisation(crawl):
     m, *_ = path_axes(crawl, settle=10.0)
     yaw = np.unwrap(crawl["head_yaw"][m])
     half_ptp = math.degrees(np.ptp(yaw - yaw.mean())) / 2
-    assert 17 < half_ptp < 25, half_ptp  # DESIGN: ±20.8°
+    assert 17 < half_ptp < 25, half_ptp  # the prototype (docs/design.md): ±20.8°
 
 
 @pytest.mark.parametrize("command", [1, -1])
@@ -171,7 +171,7 @@ def test_turn_rate_and_direction(command):
     rate = math.degrees(np.polyfit(times, np.unwrap(heads), 1)[0])
     # +1 = right = clockwise from above = heading decreasing (toward +x from +y)
     assert -command * rate > 0
-    assert 2.0 < abs(rate) < 4.0, rate  # DESIGN: 2–4 °/s; measured 2.7–2.8
+    assert 2.0 < abs(rate) < 4.0, rate  # the prototype: 2–4 °/s; measured 2.7–2.8
 
 
 def test_head_stabilisation_reduces_head_yaw():
@@ -183,9 +183,9 @@ def test_head_stabilisation_reduces_head_yaw():
         t = tr["t_us"][m] * 1e-6
         yaw = yaw - np.polyval(np.polyfit(t, yaw, 1), t)
         amps[stab] = math.degrees(np.ptp(yaw)) / 2
-    assert amps["none"] > 17  # ±20.8° in DESIGN
-    assert 8 < amps["kinematic"] < 17  # ±14.6° in DESIGN
-    assert amps["gyro"] < 3  # ±1.8° in DESIGN
+    assert amps["none"] > 17  # ±20.8° in the prototype (docs/design.md)
+    assert 8 < amps["kinematic"] < 17  # ±14.6° in the prototype
+    assert amps["gyro"] < 3  # ±1.8° in the prototype
 
 
 def test_gyro_stabilised_robot_still_turns():
@@ -197,7 +197,7 @@ def test_gyro_stabilised_robot_still_turns():
     assert 15 < turned < 50, turned  # left = counter-clockwise, ≈ 2.4 °/s × 12.5 s
 
 
-# --- determinism (STYLE.md item 7) ---------------------------------------------------------
+# --- determinism: randomness passed in (docs/design.md) ------------------------------------
 
 
 def test_same_seed_same_trajectory_bit_for_bit():

@@ -23,7 +23,7 @@ from eventkit.synthetic import moving_edges_with_noise, pole_pair, straight_edge
 
 
 def rho_of(x: int, y: int, theta: int) -> int:
-    """DESIGN.md's rule, written out once more for the hand-computed cases."""
+    """docs/snn.md's rule, written out once more for the hand-computed cases."""
     return math.floor(x * np.sin(np.deg2rad(theta)) + y * np.cos(np.deg2rad(theta)) + 0.5)
 
 
@@ -397,7 +397,7 @@ def test_config_validation(field, value):
 
 
 def test_config_scaling_is_exact():
-    assert SNNConfig().integer_units() == (10_000, 3, 400_000)  # DESIGN.md's units
+    assert SNNConfig().integer_units() == (10_000, 3, 400_000)  # docs/snn.md's units
     assert SNNConfig(decay_per_ms=0.0).integer_units() == (1, 0, 40)
     assert SNNConfig(threshold=30, decay_per_ms=0.001).integer_units() == (
         1_000_000, 1, 30_000_000)

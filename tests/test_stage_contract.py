@@ -1,4 +1,4 @@
-"""One contract over every stage (STYLE 11): deterministic, chunking-invariant, does not
+"""One contract over every stage (docs/design.md): deterministic, chunking-invariant, does not
 modify its input, outputs share no memory with its state, pickles mid-stream."""
 
 from __future__ import annotations

@@ -65,28 +65,52 @@ def run_benchmarks(which: str, *, n_events: int | None = None,
     return rows
 
 
+def _spread(row: dict, value: float, fmt: str, *, rate: bool = False) -> str | None:
+    """``LO–HI``, the range over the rounds of a row timed in several rounds, else None.
+
+    ``value`` is the row's figure at its median ``seconds``; ``rate``: the figure scales as
+    1/seconds (events/s, real-time factor), else as seconds.
+    """
+    rounds, lo_s, hi_s = row.get("rounds"), row.get("seconds_min"), row.get("seconds_max")
+    if not rounds or rounds < 2 or lo_s is None or hi_s is None or not row.get("seconds"):
+        return None
+    lo, hi = (value * row["seconds"] / hi_s, value * row["seconds"] / lo_s) if rate \
+        else (value * lo_s / row["seconds"], value * hi_s / row["seconds"])
+    return f"{lo:{fmt}}–{hi:{fmt}}"
+
+
 def _summary_line(row: dict) -> tuple[str, str] | None:
-    """(what, measured) for one benchmark row, or None for rows the summary leaves out."""
+    """(what, measured) for one benchmark row, or None for rows the summary leaves out.
+
+    Rows timed over several rounds report the median round and the spread (min–max).
+    """
     b = row["benchmark"]
     if b == "io":
         return f"I/O: {row['measure']}", f"{row['events_per_s'] / 1e6:.1f} M events/s"
     if b == "snn":
+        rate = row["events_per_s"] / 1e6
+        spread = _spread(row, rate, ".3g", rate=True)
         return (f"Hough: {row['implementation']}",
-                f"{row['events_per_s'] / 1e6:.3g} M events/s "
-                f"({row['speedup_vs_reference']:.0f}x the reference)")
+                f"{rate:.3g} M events/s ({row['speedup_vs_reference']:.0f}x the reference"
+                + (f"; median of {row['rounds']} rounds, {spread}" if spread else "") + ")")
     if b == "dvs":
         return f"DVS emulator, {row['preset']}", f"{row['frames_per_s']:.0f} frames/s"
     if b == "record":
         return (f"recorder, paper case 2, DVS {row['dvs']}",
                 f"{row['real_time_factor']:.2f}x real time")
     if b == "replay" and "real_time_factor" in row and row.get("real_time_factor"):
-        return f"replay: {row['measure']}", f"{row['real_time_factor']:.1f}x real time"
+        rtf = row["real_time_factor"]
+        spread = _spread(row, rtf, ".1f", rate=True)
+        return (f"replay: {row['measure']}", f"{rtf:.1f}x real time"
+                + (f" (median of {row['rounds']} rounds, {spread}x)" if spread else ""))
     if b == "replay" and "speedup_vs_serial" in row:
         steal = row.get("cpu_steal_percent")
         rounds = row.get("rounds")
+        spread = _spread(row, row["seconds"], ".2f")
         return (f"replay: {row['measure']} ({row['workers']} worker(s)"
-                + (f", best of {rounds}" if rounds else "") + ")",
-                f"{row['seconds']:.2f} s, {row['speedup_vs_serial']:.2f}x serial"
+                + (f", median of {rounds}" if rounds else "") + ")",
+                f"{row['seconds']:.2f} s" + (f" ({spread} s)" if spread else "")
+                + f", {row['speedup_vs_serial']:.2f}x serial"
                 + (f", CPU steal {steal:.0f} %" if steal is not None else ""))
     if b == "replay" and "ceiling_speedup" in row:
         return (f"replay: {row['measure']}",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import statistics
 import time
 
 from eventkit.framehough import FrameHough
@@ -9,13 +10,15 @@ from eventkit.snn import HoughSNN, SNNConfig, reference_hough
 from eventkit.synthetic import moving_edges_with_noise
 
 
-def _best_of(repeats: int, fn) -> tuple[float, object]:
-    best, out = float("inf"), None
+def _rounds(repeats: int, fn) -> tuple[dict, object]:
+    """Time ``fn`` ``repeats`` times: the median round and the spread, and the last output."""
+    times, out = [], None
     for _ in range(repeats):
         start = time.perf_counter()
         out = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, out
+        times.append(time.perf_counter() - start)
+    return {"seconds": statistics.median(times), "seconds_min": min(times),
+            "seconds_max": max(times), "rounds": repeats, "all_seconds": times}, out
 
 
 def run(n_events: int = 2_000_000, *, seed: int = 0, reference_events: int = 20_000,
@@ -24,38 +27,40 @@ def run(n_events: int = 2_000_000, *, seed: int = 0, reference_events: int = 20_
 
     The stream is :func:`~eventkit.synthetic.moving_edges_with_noise` (128x128, several
     swinging edges, 10 % noise, 300 kev/s). The kernel runs once on a short prefix first, so
-    that compilation (or loading numba's cache) is not timed; then the best of ``repeats``
-    runs over the whole stream, each on a fresh network, one chunk, one thread. The reference
+    that compilation (or loading numba's cache) is not timed; then ``repeats`` runs over the
+    whole stream, each on a fresh network, one chunk, one thread: ``seconds`` is the median
+    run, ``seconds_min``/``seconds_max`` the spread, ``all_seconds`` every run. The reference
     is timed once on the first ``reference_events`` events, and its spikes are compared with
     the kernel's on the same events (``agrees``).
 
     Returns
     -------
     rows : list of dict
-        One per implementation: ``benchmark``, ``implementation``, ``events``, ``seconds``,
-        ``events_per_s``, ``spikes``, ``state_bytes`` (potentials and refractory times),
-        ``table_bytes`` (constant tables the kernel reads), ``speedup_vs_reference``,
-        ``agrees``.
+        One per implementation: ``benchmark``, ``implementation``, ``events``, ``seconds``
+        (median), ``seconds_min``, ``seconds_max``, ``rounds``, ``all_seconds``,
+        ``events_per_s`` (at the median), ``spikes``, ``state_bytes`` (potentials and
+        refractory times), ``table_bytes`` (constant tables the kernel reads),
+        ``speedup_vs_reference``, ``agrees``.
     """
     cfg = SNNConfig() if config is None else config
     events = moving_edges_with_noise(n_events, noise_fraction=0.1, rng=seed)
     HoughSNN(cfg).process(events[:1000])  # compile / load the cache
-    fast_s, fast_spikes = _best_of(repeats, lambda: HoughSNN(cfg).process(events))
+    fast, fast_spikes = _rounds(repeats, lambda: HoughSNN(cfg).process(events))
     snn = HoughSNN(cfg)
     sub = events[:reference_events]
-    ref_s, ref_spikes = _best_of(1, lambda: reference_hough(sub, cfg))
+    ref, ref_spikes = _rounds(1, lambda: reference_hough(sub, cfg))
     agrees = ref_spikes.tobytes() == snn.process(sub).tobytes()
-    fast_rate = n_events / fast_s
-    ref_rate = len(sub) / ref_s
+    fast_rate = n_events / fast["seconds"]
+    ref_rate = len(sub) / ref["seconds"]
     base = {"benchmark": "snn", "state_bytes": snn.state_nbytes, "agrees": bool(agrees)}
     return _opencv_row(events, ref_rate, repeats) + [
-        base | {"implementation": "numba", "events": n_events, "seconds": fast_s,
-                "events_per_s": fast_rate, "spikes": int(len(fast_spikes)),
-                "table_bytes": snn.table_nbytes,
-                "speedup_vs_reference": fast_rate / ref_rate},
-        base | {"implementation": "reference (pure Python)", "events": len(sub),
-                "seconds": ref_s, "events_per_s": ref_rate, "spikes": int(len(ref_spikes)),
-                "table_bytes": 0, "speedup_vs_reference": 1.0},
+        base | fast | {"implementation": "numba", "events": n_events,
+                       "events_per_s": fast_rate, "spikes": int(len(fast_spikes)),
+                       "table_bytes": snn.table_nbytes,
+                       "speedup_vs_reference": fast_rate / ref_rate},
+        base | ref | {"implementation": "reference (pure Python)", "events": len(sub),
+                      "events_per_s": ref_rate, "spikes": int(len(ref_spikes)),
+                      "table_bytes": 0, "speedup_vs_reference": 1.0},
     ]
 
 
@@ -66,12 +71,12 @@ def _opencv_row(events, ref_rate: float, repeats: int) -> list[dict]:
         det = FrameHough()
         return len(det.process(events)) + len(det.finish())
 
-    cv_s, n_lines = _best_of(repeats, lines)
-    rate = len(events) / cv_s
-    return [{"benchmark": "snn", "implementation": "opencv HoughLines (50 ms frames)",
-             "events": len(events), "seconds": cv_s, "events_per_s": rate,
-             "spikes": int(n_lines), "state_bytes": None, "table_bytes": None,
-             "speedup_vs_reference": rate / ref_rate, "agrees": None}]
+    cv, n_lines = _rounds(repeats, lines)
+    rate = len(events) / cv["seconds"]
+    return [{"benchmark": "snn", "implementation": "opencv HoughLines (50 ms frames)"} | cv
+            | {"events": len(events), "events_per_s": rate, "spikes": int(n_lines),
+               "state_bytes": None, "table_bytes": None,
+               "speedup_vs_reference": rate / ref_rate, "agrees": None}]
 
 
 if __name__ == "__main__":  # pragma: no cover
