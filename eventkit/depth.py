@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from eventkit._depth_kernel import fit_kernel
 from eventkit.camera import bearing_rad
 from eventkit.config import check_numbers
 from eventkit.errors import ConfigError, EventkitError
@@ -188,6 +189,23 @@ def robust_distance(t_us, w, speed_m_s, *, outlier_px=3.0):
 
 
 def robust_fit(t_us, w, *, outlier_px=3.0, period_s=0.0):
+    """:func:`robust_fit_reference` by its numba kernel (same arguments and result).
+
+    Examples
+    --------
+    >>> t = np.arange(0, 5_000_000, 50_000)
+    >>> w = 100.5 * 0.1 / (2.5 - 0.04 * t * 1e-6)
+    >>> alpha, beta, keep = robust_fit(t, w)
+    >>> round(-0.04 * alpha / beta, 9), bool(keep.all())   # distance at the last sample
+    (2.302, True)
+    """
+    omega = 2 * math.pi / period_s if period_s > 0 else 0.0
+    alpha, beta, keep, ok = fit_kernel(np.asarray(t_us, np.float64),
+                                       np.asarray(w, np.float64), float(outlier_px), omega)
+    return (float(alpha), float(beta), keep) if ok else None
+
+
+def robust_fit_reference(t_us, w, *, outlier_px=3.0, period_s=0.0):
     """The weighted line ``1/w = α + β·(t − t_last)`` (t in s) with outliers refused.
 
     With ``period_s > 0`` the fit also holds the gait's first two harmonics,
@@ -263,6 +281,22 @@ def _wls(x, y, wt, extra=None):
         return None
     sol[0] -= sol[1] * xm
     return sol
+
+
+def _paper_scalar(t_us: int, w: float, t_prev_us: int, w_prev: float, speed: float) -> float:
+    """:func:`paper_distance` for one pair of detections, without NumPy's per-call cost."""
+    dw = w - w_prev
+    if not dw > 0:
+        return math.nan
+    d = speed * (t_us - t_prev_us) * 1e-6 * w_prev / dw
+    return d if math.isfinite(d) else math.nan
+
+
+def _median(values: list) -> float:
+    """``np.median`` of a short list of floats (the same value), without NumPy's cost."""
+    s = sorted(values)
+    n = len(s)
+    return float(s[n // 2]) if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
 
 
 GATE_SAMPLES = 20
@@ -375,7 +409,7 @@ class DepthEstimator:
         corrected = w * math.cos(phi) ** 2
         st.recent = (st.recent + [corrected])[-GATE_SAMPLES:]
         if len(st.recent) >= GATE_SAMPLES // 4 and cfg.gate_frac > 0:
-            med = float(np.median(st.recent))
+            med = _median(st.recent)
             if abs(corrected - med) > cfg.gate_frac * med:
                 return math.nan, self._carried(t, phi)  # a wrong pairing, not the pole
         st.t.append(t)
@@ -386,8 +420,8 @@ class DepthEstimator:
             del st.t[0], st.w[0], st.phi[0]
         d_paper = math.nan
         if st.count >= cfg.spacing:
-            d_paper = float(paper_distance(t, w, st.t[-1 - cfg.spacing],
-                                           st.w[-1 - cfg.spacing], cfg.speed_m_s))
+            d_paper = _paper_scalar(t, w, st.t[-1 - cfg.spacing], st.w[-1 - cfg.spacing],
+                                    cfg.speed_m_s)
         st.count += 1
         if st.first_t is None:
             st.first_t = t

@@ -216,9 +216,48 @@ def extract_lines(theta, rho, t=None, weight=None, *, cluster_dtheta_deg=3,
     out = np.empty(n_lines, LINE_DTYPE)
     if n_lines == 0:
         return out
+    stats = _stats_kernel(labels, n_lines, theta, rho, tt, wt)
+    for name, column in zip(("support", "theta", "rho", "t_mean", "s_tt", "s_tr"), stats,
+                            strict=True):
+        out[name] = column
+    return out
+
+
+@numba.njit(cache=True)
+def _stats_kernel(labels, n_lines, theta, rho, t, wt):
+    """Each line's weighted support, means and centred sums (see :data:`LINE_DTYPE`), in
+    the order :func:`line_stats_reference` adds them."""
+    sw = np.zeros(n_lines)
+    st = np.zeros(n_lines)
+    sr = np.zeros(n_lines)
+    stm = np.zeros(n_lines)
+    for i in range(labels.size):
+        k = labels[i]
+        if k >= 0:
+            sw[k] += wt[i]
+            st[k] += wt[i] * theta[i]
+            sr[k] += wt[i] * np.float64(rho[i])
+            stm[k] += wt[i] * t[i]
+    st /= sw
+    sr /= sw
+    stm /= sw
+    s_tt = np.zeros(n_lines)
+    s_tr = np.zeros(n_lines)
+    for i in range(labels.size):
+        k = labels[i]
+        if k >= 0:
+            dt = t[i] - stm[k]
+            s_tt[k] += wt[i] * dt * dt
+            s_tr[k] += wt[i] * dt * (np.float64(rho[i]) - sr[k])
+    return sw, st, sr, stm, s_tt, s_tr
+
+
+def line_stats_reference(labels, n_lines, theta, rho, t, wt):
+    """The NumPy reference of :func:`_stats_kernel` (same arguments, same sums)."""
+    out = np.empty(n_lines, LINE_DTYPE)
     m = labels >= 0
     lab, w = labels[m], wt[m]
-    r, tm = rho[m].astype(np.float64), tt[m]
+    r, tm = rho[m].astype(np.float64), t[m]
     sw = np.bincount(lab, w, n_lines)
     out["support"] = sw
     out["theta"] = np.bincount(lab, w * theta[m], n_lines) / sw

@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from eventkit._refine_kernel import refine_kernel
+
 if TYPE_CHECKING:
     from eventkit.pole import PoleConfig
 
@@ -66,7 +68,34 @@ def _selection(x, dy, dt, on, cols, slope, vel, half, inner, min_events):
 
 def refine_pair(x, y, t, on, c_on: float, c_off: float, theta_deg: float, t_mid: float,
                 vel_px_per_us: float, cfg: PoleConfig):
-    """Refit a pair's two edges to the slot's events.
+    """Refit a pair's two edges to the slot's events (the numba kernel of
+    :func:`refine_pair_reference`, which documents it; same arguments and result).
+
+    Examples
+    --------
+    >>> from eventkit.pole import PoleConfig
+    >>> rng = np.random.default_rng(0)
+    >>> t = rng.uniform(0, 50_000, 800)
+    >>> y = rng.uniform(0, 128, 800)
+    >>> on = np.arange(800) % 2 == 0          # ON edge at 40 + 2e-4·t, OFF 10 px right
+    >>> x = 40 + 2e-4 * t + np.where(on, 0.0, 10.0) + rng.normal(0, 0.3, 800)
+    >>> c_on, c_off, v = refine_pair(x, y, t, on, 44.0, 56.0, 90.0, 25_000, 0.0, PoleConfig())
+    >>> round(c_on, 1), round(c_off, 1), round(v * 1e6)     # truth: 45, 55 at 25 ms, 200 px/s
+    (45.0, 55.0, 200)
+    """
+    slope = -1.0 / math.tan(math.radians(theta_deg)) if theta_deg % 180 else 0.0
+    c_on, c_off, vel, ok = refine_kernel(
+        np.asarray(x, np.float64), np.asarray(y, np.float64), np.asarray(t, np.float64),
+        np.asarray(on, np.bool_), float(c_on), float(c_off), slope, float(t_mid),
+        float(vel_px_per_us), float(cfg.row), float(cfg.refine_window_px),
+        float(cfg.refine_inner_frac), int(cfg.refine_min_events), REFINE_ITERATIONS,
+        math.tan(math.radians(cfg.max_tilt_deg)))
+    return (float(c_on), float(c_off), float(vel)) if ok else None
+
+
+def refine_pair_reference(x, y, t, on, c_on: float, c_off: float, theta_deg: float,
+                          t_mid: float, vel_px_per_us: float, cfg: PoleConfig):
+    """Refit a pair's two edges to the slot's events (plain NumPy).
 
     Parameters
     ----------
@@ -97,9 +126,9 @@ def refine_pair(x, y, t, on, c_on: float, c_off: float, theta_deg: float, t_mid:
     >>> y = rng.uniform(0, 128, 800)
     >>> on = np.arange(800) % 2 == 0          # ON edge at 40 + 2e-4·t, OFF 10 px right
     >>> x = 40 + 2e-4 * t + np.where(on, 0.0, 10.0) + rng.normal(0, 0.3, 800)
-    >>> c_on, c_off, v = refine_pair(x, y, t, on, 44.0, 56.0, 90.0, 25_000, 0.0, PoleConfig())
-    >>> round(c_on, 1), round(c_off, 1), round(v * 1e6)     # truth: 45, 55 at 25 ms, 200 px/s
-    (45.0, 55.0, 200)
+    >>> fit = refine_pair_reference(x, y, t, on, 44.0, 56.0, 90.0, 25_000, 0.0, PoleConfig())
+    >>> [round(v, 1) for v in fit[:2]], round(fit[2] * 1e6)
+    ([45.0, 55.0], 200)
     """
     slope = -1.0 / math.tan(math.radians(theta_deg)) if theta_deg % 180 else 0.0
     dy = y - cfg.row

@@ -212,3 +212,41 @@ def test_rejects_bad_input():
 def test_config_validation(kw, name):
     with pytest.raises(ConfigError, match=name):
         DepthConfig(**kw)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_fit_kernel_equals_the_numpy_reference(seed):
+    """The numba width fit gives the reference's line and inliers, or refuses where it does:
+    noisy, swinging, shrinking and outlier-ridden widths, with and without the gait terms."""
+    from eventkit.depth import robust_fit, robust_fit_reference
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 400))
+    t = np.sort(rng.integers(0, 20_000_000, n))
+    grow = rng.choice([-1.0, 1.0]) * rng.uniform(0, 0.5)
+    w = (4 + grow * t * 1e-6 + 0.3 * np.sin(2 * np.pi * t * 1e-6 / 3.125)
+         + rng.normal(0, rng.uniform(0.01, 0.5), n))
+    w[rng.random(n) < 0.1] = rng.choice([2.0, np.nan, -1.0])
+    for period in (0.0, 3.125):
+        for outlier in (3.0, 1.0):
+            fast = robust_fit(t, w, outlier_px=outlier, period_s=period)
+            ref = robust_fit_reference(t, w, outlier_px=outlier, period_s=period)
+            assert (fast is None) == (ref is None)
+            if ref is not None:
+                np.testing.assert_allclose(fast[:2], ref[:2], rtol=1e-8)
+                np.testing.assert_array_equal(fast[2], ref[2])
+
+
+def test_scalar_helpers_equal_numpy():
+    from eventkit.depth import _median, _paper_scalar
+
+    rng = np.random.default_rng(3)
+    for n in range(1, 25):
+        v = rng.uniform(1, 30, n).tolist()
+        assert _median(v) == float(np.median(v))
+    for _ in range(200):
+        t, tp = int(rng.integers(1, 10**8)), int(rng.integers(0, 10**8))
+        w, wp = rng.uniform(1, 30, 2)
+        ref = float(paper_distance(t, w, tp, wp, V))
+        got = _paper_scalar(t, w, tp, wp, V)
+        assert (math.isnan(ref) and math.isnan(got)) or got == pytest.approx(ref, rel=1e-15)

@@ -455,3 +455,52 @@ def test_event_refit_width_resists_the_pole_face():
     # measured: median -0.25 px (cut) vs -1.02 px (symmetric)
     assert abs(np.median(cut)) <= 0.35
     assert abs(np.median(symmetric)) >= 3 * abs(np.median(cut))
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_refine_kernel_equals_the_numpy_reference(seed):
+    """The numba refit gives the reference's edges and velocity, or refuses where it does:
+    random sheets with noise, face events, clutter, few events, tilted and fast edges."""
+    from eventkit.pole_refine import refine_pair, refine_pair_reference
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 400))
+    width = rng.uniform(2, 30)
+    v = rng.uniform(-0.02, 0.02)           # px/µs: up to 20 000 px/s
+    tilt = rng.uniform(-0.3, 0.3)
+    t = rng.uniform(0, 50_000, n)
+    y = rng.uniform(0, 128, n)
+    on = rng.random(n) < 0.5
+    x = (40 + tilt * (y - 64) + v * (t - 25_000) + np.where(on, 0.0, width)
+         + rng.normal(0, rng.uniform(0.1, 1.5), n))
+    clutter = rng.random(n) < rng.uniform(0, 0.4)
+    x[clutter] = rng.uniform(0, 128, clutter.sum())
+    theta = 90.0 + math.degrees(math.atan(tilt)) * rng.choice([0.0, 1.0])
+    cfg = PoleConfig(refine_min_events=int(rng.integers(3, 15)))
+    guess = (40 + rng.normal(0, 1), 40 + width + rng.normal(0, 1), theta, 25_000.0,
+             v * rng.uniform(0, 1.5))
+    fast = refine_pair(x, y, t, on, *guess, cfg)
+    ref = refine_pair_reference(x, y, t, on, *guess, cfg)
+    assert (fast is None) == (ref is None)
+    if ref is not None:
+        np.testing.assert_allclose(fast, ref, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_line_stats_kernel_equals_the_numpy_reference(seed):
+    from eventkit.lines import LINE_DTYPE, _stats_kernel, line_stats_reference
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 500))
+    n_lines = int(rng.integers(1, 9))
+    labels = rng.integers(-1, n_lines, n)
+    labels[0] = n_lines - 1  # every line has a spike
+    labels[: n_lines] = np.arange(n_lines)
+    theta, rho = rng.integers(0, 180, n), rng.integers(1, 181, n)
+    t, wt = rng.uniform(0, 50_000, n), rng.integers(1, 4, n).astype(np.float64)
+    ref = line_stats_reference(labels, n_lines, theta, rho, t, wt)
+    fast = _stats_kernel(labels, n_lines, theta, rho, t, wt)
+    for name, column in zip(("support", "theta", "rho", "t_mean", "s_tt", "s_tr"), fast,
+                            strict=True):
+        np.testing.assert_allclose(column, ref[name], rtol=1e-12, atol=1e-6)
+    assert ref.dtype == LINE_DTYPE
