@@ -163,11 +163,33 @@ def _add_bench(sub) -> None:
     p.set_defaults(func=_cmd_bench)
 
 
+def _bench_dvs(n_events: int | None) -> list[dict]:
+    from recorders import dvs  # no MuJoCo: the emulator works on any frames
+
+    return dvs.bench()
+
+
+def _bench_record(n_events: int | None) -> list[dict]:
+    from recorders import bench  # MuJoCo: imported only when asked
+
+    return bench.run()
+
+
+def _bench_replay(n_events: int | None) -> list[dict]:
+    from pipelines import bench
+
+    return bench.run()
+
+
+BENCH_RUNNERS = {"dvs": _bench_dvs, "record": _bench_record, "replay": _bench_replay}
+"""The benchmark groups outside the core (:mod:`eventkit.benchmarks` has io and snn)."""
+
+
 def _cmd_bench(args) -> int:
     from eventkit.benchmarks import run_benchmarks
 
     save = _bench_save_path(args.save) if args.save else None  # before minutes of work
-    rows = run_benchmarks(args.which, n_events=args.events)
+    rows = run_benchmarks(args.which, n_events=args.events, runners=BENCH_RUNNERS)
     if save is not None:
         from eventkit.h5out import written_atomically
 

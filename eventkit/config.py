@@ -19,10 +19,18 @@ import numpy as np
 from eventkit.errors import ConfigError
 
 
-def check_numbers(section: str, config: Any, names: Iterable[str], *, minimum: float = 0.0,
-                  strict: bool = False) -> None:
+def _is_number(v: Any) -> bool:
+    """A Python or NumPy int or float; booleans are not numbers."""
+    return not isinstance(v, bool) and isinstance(v, int | float | np.number)
+
+
+def check_numbers(section: str, config: Any, names: Iterable[str], *,
+                  minimum: float | None = 0.0, strict: bool = False) -> None:
     """Raise :class:`ConfigError` unless each named field of ``config`` is a finite number
     at least ``minimum`` (above it with ``strict``); booleans are not numbers.
+
+    ``minimum=None``: any number, NaN and infinities included (``must be a number``), for
+    fields whose range is checked apart.
 
     Examples
     --------
@@ -32,14 +40,64 @@ def check_numbers(section: str, config: Any, names: Iterable[str], *, minimum: f
     Traceback (most recent call last):
     ...
     eventkit.errors.ConfigError: depth.a=0.0: must be a number > 0
+    >>> check_numbers("pole", SimpleNamespace(row=float("nan")), ["row"], minimum=None)
+    >>> check_numbers("pole", SimpleNamespace(row="64"), ["row"], minimum=None)
+    Traceback (most recent call last):
+    ...
+    eventkit.errors.ConfigError: pole.row='64': must be a number
     """
     for name in names:
         v = getattr(config, name)
-        number = (not isinstance(v, bool) and isinstance(v, int | float | np.number)
-                  and math.isfinite(v))
+        if minimum is None:
+            if not _is_number(v):
+                raise ConfigError(f"{section}.{name}={v!r}: must be a number")
+            continue
+        number = _is_number(v) and math.isfinite(v)
         if not (number and (v > minimum if strict else v >= minimum)):
             raise ConfigError(f"{section}.{name}={v!r}: must be a number "
                               f"{'>' if strict else '>='} {minimum:g}")
+
+
+def check_ints(section: str, config: Any, names: Iterable[str], *, minimum: int = 0) -> None:
+    """Raise :class:`ConfigError` unless each named field of ``config`` is an integer
+    (Python or NumPy; booleans are not integers) at least ``minimum``.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> check_ints("framehough", SimpleNamespace(a=3, b=np.int64(1)), ["a", "b"], minimum=1)
+    >>> check_ints("framehough", SimpleNamespace(a=2.0), ["a"], minimum=1)
+    Traceback (most recent call last):
+    ...
+    eventkit.errors.ConfigError: framehough.a=2.0: must be an integer >= 1
+    >>> check_ints("depth", SimpleNamespace(a=True), ["a"])
+    Traceback (most recent call last):
+    ...
+    eventkit.errors.ConfigError: depth.a=True: must be an integer >= 0
+    """
+    for name in names:
+        v = getattr(config, name)
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < minimum:
+            raise ConfigError(f"{section}.{name}={v!r}: must be an integer >= {minimum}")
+
+
+def check_bools(section: str, config: Any, names: Iterable[str]) -> None:
+    """Raise :class:`ConfigError` unless each named field of ``config`` is ``True`` or
+    ``False`` (a Python bool: 0, 1 and NumPy booleans are refused).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> check_bools("pole", SimpleNamespace(single_edge=True), ["single_edge"])
+    >>> check_bools("pole", SimpleNamespace(single_edge=1), ["single_edge"])
+    Traceback (most recent call last):
+    ...
+    eventkit.errors.ConfigError: pole.single_edge=1: must be true or false
+    """
+    for name in names:
+        v = getattr(config, name)
+        if not isinstance(v, bool):
+            raise ConfigError(f"{section}.{name}={v!r}: must be true or false")
 
 
 def parse_set(item: str) -> tuple[str, str, str]:

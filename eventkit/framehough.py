@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from eventkit.config import check_ints
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_bounds, check_monotonic
 from eventkit.slots import advance, check_not_before, slot_runs
@@ -68,13 +69,9 @@ class FrameHoughConfig:
         if not (isinstance(self.slot_ms, int | float) and math.isfinite(self.slot_ms)
                 and round(self.slot_ms * 1000) >= 1):
             raise ConfigError(f"framehough.slot_ms={self.slot_ms!r}: must be >= 0.001 ms")
-        for name in ("threshold", "min_count", "max_lines", "sensor_width", "sensor_height"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise ConfigError(f"framehough.{name}={v!r}: must be an integer >= 1")
-        if not isinstance(self.nms_radius, int | np.integer) or self.nms_radius < 0:
-            raise ConfigError(
-                f"framehough.nms_radius={self.nms_radius!r}: must be an integer >= 0")
+        check_ints("framehough", self, ("threshold", "min_count", "max_lines", "sensor_width",
+                                        "sensor_height"), minimum=1)
+        check_ints("framehough", self, ("nms_radius",), minimum=0)
 
     @property
     def slot_us(self) -> int:

@@ -1,10 +1,15 @@
 """Head-motion analysis: the snake's periodic lateral head swing (paper, Sect. 5–6, Eq. 5).
 
 While the robot goes straight its head swings sideways almost sinusoidally (paper: 0.112 m
-at 0.319 Hz). :func:`analyse_head_motion` finds the dominant frequency and amplitude of a
-lateral trajectory ``y(t)`` with sub-bin accuracy and reconstructs it;
+at 0.319 Hz). :func:`lateral_line` and :func:`lateral_moving_average` turn the camera's
+positions into that lateral trajectory ``y(t)`` (the signed distance from the mean path);
+:func:`analyse_head_motion` finds its dominant frequency and amplitude with sub-bin accuracy
+and reconstructs it, and :func:`amplitude_spectrum` is the spectrum it searches (the same
+detrending, Hann window and zero padding);
 :func:`fit_camera_offset_model` fits Eq. 5, ``y = a·sin θ_head + b`` (paper: a = −0.124 m,
-b = −0.010 m), which the controller uses as the camera's offset.
+b = −0.010 m), which the controller uses as the camera's offset. The head-motion
+calibration (:mod:`recorders.calibration`), the replay stage ``headmotion``
+(:mod:`pipelines.headmotion`) and Figure 5 (:mod:`pipelines.figures`) all use these.
 
 Notes
 -----
@@ -89,6 +94,104 @@ class CameraOffsetModel:
                 + self.c * np.sin(np.asarray(head_angle_lag_rad, np.float64)))
 
 
+def lateral_line(t_us, xy) -> np.ndarray:
+    """Signed distance from the least-squares straight path, m (+ = right of travel).
+
+    The path runs through the mean position along the direction from the first to the last
+    position; the part of the offset linear in time (a slightly oblique path) is removed.
+    The head-motion calibration's straight crawl and the replay stage's short spans use it.
+
+    Parameters
+    ----------
+    t_us : (N,) int ndarray
+        Sample times, µs.
+    xy : (N, 2) float ndarray
+        Positions in the floor plane, m.
+
+    Raises
+    ------
+    EventkitError
+        The first and last positions coincide (no direction of travel).
+
+    Examples
+    --------
+    >>> t = np.arange(0, 10_000_000, 10_000)
+    >>> y = 0.04e-6 * t                                      # heading +y at 0.04 m/s
+    >>> x = -0.1 * np.sin(2 * np.pi * 0.32e-6 * t)           # swinging to the left first
+    >>> lat = lateral_line(t, np.stack([x, y], axis=1))
+    >>> round(float(lat.max()), 1), bool(lat[78] < 0)       # 0.1 m; left at a quarter period
+    (0.1, True)
+    """
+    t = np.asarray(t_us, np.float64)
+    xy = np.asarray(xy, np.float64)
+    direction = xy[-1] - xy[0]
+    norm = np.linalg.norm(direction)
+    if norm == 0:
+        raise EventkitError("headmotion: the camera did not move; no direction of travel")
+    direction = direction / norm
+    right = np.array([direction[1], -direction[0]])
+    lateral = (xy - xy.mean(axis=0)) @ right
+    tt = (t - t.mean()) * 1e-6
+    return lateral - np.dot(tt, lateral) / np.dot(tt, tt) * tt
+
+
+def _box_kernel(width_samples: float) -> np.ndarray:
+    """Discrete box of length ``width_samples`` (fractional): each sample weighs the overlap
+    of its cell ``[k − ½, k + ½]`` with ``[−w/2, w/2]``; the weights sum to 1."""
+    r = width_samples / 2
+    k = np.arange(-math.ceil(r), math.ceil(r) + 1, dtype=np.float64)
+    w = np.clip(np.minimum(r, k + 0.5) - np.maximum(-r, k - 0.5), 0.0, 1.0)
+    return w / w.sum()
+
+
+def lateral_moving_average(t_us, xy, period_s: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Signed distance from the moving-average path, m (+ = right of travel).
+
+    The mean path is the centred moving average of ``xy`` over exactly ``period_s`` (one gait
+    period), which removes a periodic swing of that period and its harmonics and follows a
+    curving path; the direction of travel is the mean path's local tangent.
+
+    Returns
+    -------
+    t_us : (M,) int64
+        The samples where the whole window fits (half a period lost at each end).
+    lateral : (M,) float64
+        m.
+    speed_m_s : float
+        Arc length of the mean path over its duration.
+
+    Examples
+    --------
+    >>> t = np.arange(0, 20_000_000, 10_000)
+    >>> s = 0.04e-6 * t                                       # 0.04 m/s along a circle
+    >>> rad = 2.0                                             # of radius 2 m (turning left)
+    >>> c = np.stack([rad * np.sin(s / rad), rad * (1 - np.cos(s / rad))], axis=1)
+    >>> normal = np.stack([np.sin(s / rad), -np.cos(s / rad)], axis=1)   # right of travel
+    >>> xy = c + 0.05 * np.sin(2 * np.pi * 0.32e-6 * t)[:, None] * normal
+    >>> tt, lat, v = lateral_moving_average(t, xy, 1 / 0.32)
+    >>> round(float(np.abs(lat).max()), 3), round(v, 3)
+    (0.05, 0.04)
+    """
+    t = np.asarray(t_us, np.int64)
+    xy = np.asarray(xy, np.float64)
+    dt = float(np.median(np.diff(t))) * 1e-6
+    kernel = _box_kernel(period_s / dt)
+    half = kernel.size // 2
+    if t.size < kernel.size + 2:
+        raise EventkitError(f"headmotion: {t.size} samples span less than one gait period "
+                            f"({period_s:.3g} s)")
+    mean = np.stack([np.convolve(xy[:, j], kernel, mode="valid") for j in range(2)], axis=1)
+    inner = slice(half, t.size - half)
+    tangent = np.gradient(mean, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    right = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
+    lateral = np.sum((xy[inner] - mean) * right, axis=1)
+    t_in = t[inner]
+    length = float(np.sum(np.linalg.norm(np.diff(mean, axis=0), axis=1)))
+    speed = float(length / ((t_in[-1] - t_in[0]) * 1e-6))
+    return t_in.copy(), lateral, speed
+
+
 def _as_series(t_us, y, where: str):
     t = np.asarray(t_us)
     y = np.asarray(y, np.float64)
@@ -159,6 +262,86 @@ def _sine_fit(tau, y, f0, bounds, drift, max_iter: int = 50):
     return f, coef
 
 
+def _detrended(tau: np.ndarray, y: np.ndarray, drift: bool) -> np.ndarray:
+    """``y`` minus its least-squares mean (and linear drift in ``tau`` if ``drift``)."""
+    base = np.stack([np.ones_like(tau), tau] if drift else [np.ones_like(tau)], axis=1)
+    coef, *_ = np.linalg.lstsq(base, y, rcond=None)
+    return y - base @ coef
+
+
+def _windowed_spectrum(tau: np.ndarray, r: np.ndarray, zero_pad: int, *, where: str,
+                       resample: bool = False):
+    """The uniform grid, Hann window and zero-padded FFT of a (detrended) series.
+
+    ``r`` sampled at ``tau`` (s from the first sample) is put on the grid of the median step
+    (linear interpolation: always with ``resample``, else only where the sampling is not
+    uniform), multiplied by a Hann window and transformed with at least ``zero_pad`` times
+    its length (a power of 2).
+
+    Returns
+    -------
+    dt, grid, ru, win, freqs, magnitude
+        The step (s), the grid (s), the series on it, the window, the FFT's frequencies (Hz)
+        and magnitudes ``|rfft(ru·win)|``.
+    """
+    dt = float(np.median(np.diff(tau)))
+    if not dt > 0:
+        raise EventkitError(f"{where}: sample times must increase")
+    n = int(round(tau[-1] / dt)) + 1
+    grid = np.arange(n) * dt
+    uniform = not resample and n == tau.size and np.allclose(tau, grid, rtol=0,
+                                                             atol=1e-3 * dt)
+    ru = r if uniform else np.interp(grid, tau, r)
+    win = np.hanning(n)
+    nfft = int(2 ** math.ceil(math.log2(n * zero_pad)))
+    magnitude = np.abs(np.fft.rfft(ru * win, nfft))
+    return dt, grid, ru, win, np.fft.rfftfreq(nfft, dt), magnitude
+
+
+def amplitude_spectrum(t_us, y, *, zero_pad: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided amplitude spectrum of a trajectory, scaled so a sine of amplitude A peaks at A.
+
+    The steps of :func:`analyse_head_motion` (1 to 3): the least-squares line through ``y``
+    is removed, the samples are put on a uniform grid (linear interpolation; a no-op for
+    uniform sampling), multiplied by a Hann window and zero-padded to at least ``zero_pad``
+    times their length; magnitudes are divided by half the window's sum (its coherent gain),
+    so the peak's height is the sine's amplitude.
+
+    Parameters
+    ----------
+    t_us : (N,) int ndarray
+        Sample times, µs, increasing.
+    y : (N,) float ndarray
+        Positions, m.
+    zero_pad : int
+        Zero-padding factor (a finer frequency grid; no new information).
+
+    Returns
+    -------
+    freqs : (M,) float ndarray
+        Hz, from 0 to the Nyquist frequency.
+    amplitude : (M,) float ndarray
+        m (the unit of ``y``).
+
+    Examples
+    --------
+    >>> t = np.arange(0, 40_000_000, 20_000)                       # 40 s at 50 Hz
+    >>> f, a = amplitude_spectrum(t, 0.112 * np.sin(2 * np.pi * 0.319 * t * 1e-6))
+    >>> round(float(f[np.argmax(a)]), 2), round(float(a.max()), 3)
+    (0.32, 0.112)
+    """
+    t = np.asarray(t_us, np.float64)
+    y = np.asarray(y, np.float64)
+    if t.ndim != 1 or t.shape != y.shape or t.size < 8:
+        raise EventkitError(f"amplitude_spectrum: need two 1-D arrays of one length >= 8, "
+                            f"got {t.shape} and {y.shape}")
+    tau = (t - t[0]) * 1e-6
+    r = _detrended(tau, y, drift=True)
+    _, _, _, win, freqs, magnitude = _windowed_spectrum(
+        tau, r, max(int(zero_pad), 1), where="amplitude_spectrum", resample=True)
+    return freqs, 2.0 * magnitude / win.sum()
+
+
 def analyse_head_motion(t_us, y, *, detrend: bool = True, min_frequency_hz: float = 0.05,
                         max_frequency_hz: float | None = None, refine: bool = True,
                         zero_pad: int = 4) -> HeadMotion:
@@ -206,19 +389,9 @@ def analyse_head_motion(t_us, y, *, detrend: bool = True, min_frequency_hz: floa
         raise EventkitError(f"headmotion: zero_pad={zero_pad!r} must be >= 1")
     t0 = int(t[0])
     tau = (t - t0) * 1e-6
-    base = np.stack([np.ones_like(tau), tau] if detrend else [np.ones_like(tau)], axis=1)
-    c0, *_ = np.linalg.lstsq(base, y, rcond=None)
-    r = y - base @ c0
-    # uniform grid
-    dt = float(np.median(np.diff(tau)))
-    n = int(round(tau[-1] / dt)) + 1
-    grid = np.arange(n) * dt
-    uniform = n == tau.size and np.allclose(tau, grid, rtol=0, atol=1e-3 * dt)
-    ru = r if uniform else np.interp(grid, tau, r)
-    win = np.hanning(n)
-    nfft = int(2 ** math.ceil(math.log2(n * zero_pad)))
-    spec = np.abs(np.fft.rfft(ru * win, nfft))
-    freqs = np.fft.rfftfreq(nfft, dt)
+    r = _detrended(tau, y, detrend)
+    dt, grid, ru, win, freqs, spec = _windowed_spectrum(tau, r, zero_pad, where="headmotion")
+    n = grid.size
     fmax = max_frequency_hz if max_frequency_hz is not None else freqs[-1]
     band = (freqs >= min_frequency_hz) & (freqs <= fmax)
     if not band.any():

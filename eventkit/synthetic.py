@@ -1,8 +1,16 @@
-"""Seeded synthetic event streams for tests and benchmarks.
+"""Seeded synthetic event streams for tests, benchmarks and the pole-method comparison.
 
 Every generator takes ``rng`` (a :class:`numpy.random.Generator`, an integer seed or ``None``)
 and returns an event array of :data:`eventkit.events.EVENT_DTYPE` sorted by time (equal
 timestamps allowed). The same seed gives the same stream.
+
+- :func:`straight_edge`, :func:`pole_pair`, :func:`moving_edges_with_noise`: events drawn on
+  lines (the Hough network's view of an edge);
+- :func:`synthetic_events`: a scene of docs/algorithms.md's pole comparison
+  (:mod:`pipelines.pole_comparison`): a dark pole of known width sweeping sideways
+  (:class:`SweepConfig`, :func:`pole_events`, whose edges fire where they cross pixel
+  centres), thin moving stripes that look like width-2 poles (:class:`SceneConfig`,
+  :func:`stripe_events`) and uniform noise.
 
 Notes
 -----
@@ -15,12 +23,16 @@ with ``theta`` in degrees, so ``theta = 90`` is the vertical line (column) ``x =
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from eventkit.errors import EventkitError
 from eventkit.events import EVENT_DTYPE, make_events
 
-__all__ = ["straight_edge", "pole_pair", "moving_edges_with_noise", "line_pixels"]
+__all__ = ["straight_edge", "pole_pair", "moving_edges_with_noise", "line_pixels",
+           "SceneConfig", "SweepConfig", "sweep_column", "edge_crossings", "pole_events",
+           "stripe_events", "synthetic_events"]
 
 
 def _rng(rng: np.random.Generator | int | None) -> np.random.Generator:
@@ -340,3 +352,237 @@ def moving_edges_with_noise(
     out = np.empty(n_events, dtype=EVENT_DTYPE)
     out["t"], out["x"], out["y"], out["p"] = t, x, y, p
     return out
+
+
+# --- the pole comparison's scenes --------------------------------------------------------
+
+@dataclass(frozen=True, kw_only=True)
+class SceneConfig:
+    """A synthetic clutter scene around the sweeping pole (:func:`synthetic_events`)."""
+
+    stripes_per_s: float
+    """Mean number of stripes appearing per second (Poisson)."""
+    noise_hz: float
+    """Uniform noise events per second, whole sensor."""
+    pole_rows: tuple[int, int] = (0, 128)
+    """Rows ``[a, b)`` the pole covers (``(0, 70)``: a pole ending at the horizon, 2.5 m)."""
+    stripe_length_px: tuple[float, float] = (20.0, 120.0)
+    """Range of a stripe's length along itself, px (uniform)."""
+    stripe_fill: tuple[float, float] = (0.3, 0.9)
+    """Range of the fraction of a stripe's pixels that give events (texture), uniform."""
+    stripe_min_row: int = 0
+    """Stripes give events only at rows >= this (66: floor texture below the horizon)."""
+    stripe_width_px: tuple[float, float] = (1.0, 3.0)
+    """Range of a stripe's width, px (uniform)."""
+    stripe_speed_px_s: tuple[float, float] = (20.0, 80.0)
+    """Range of a stripe's speed along its normal, px/s (uniform, random sign)."""
+    stripe_life_s: tuple[float, float] = (0.2, 1.0)
+    """Range of how long a stripe moves, s (uniform)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepConfig:
+    """The pole's sideways sweep and how its edges make events."""
+
+    duration_s: float = 4.0
+    """Length of one synthetic case, s."""
+    centre_px: float = 64.0
+    """Mean column of the pole's centre, px."""
+    amplitude_px: float = 35.0
+    """Amplitude of the sinusoidal sweep, px (up to 70 px/s at 0.32 Hz)."""
+    frequency_hz: float = 0.32
+    """Sweep frequency, Hz (the paper's head swing)."""
+    step_us: int = 250
+    """Time step at which the edges' positions are sampled, µs."""
+    events_per_crossing: int = 2
+    """Events each pixel of an edge gives when the edge crosses its centre."""
+    drop: float = 0.2
+    """Probability that a pixel gives no events at a crossing."""
+    jitter_us: float = 500.0
+    """Mean of the exponential delay of every event, µs."""
+    profile: str = "sine"
+    """``sine`` (the head swing above) or ``accelerating``: from rest to ``peak_speed_px_s``
+    within ``ramp_s``, back to rest within ``ramp_s``, and the same the other way, over and
+    over (a hand-held object swept to and fro on a DVS128)."""
+    peak_speed_px_s: float = 300.0
+    """``accelerating``: the peak speed, px/s."""
+    ramp_s: float = 0.3
+    """``accelerating``: time from rest to the peak speed, s (acceleration 1000 px/s²)."""
+
+
+def sweep_column(t_us, sweep: SweepConfig):
+    """The pole's true centre column at times ``t_us``.
+
+    Parameters
+    ----------
+    t_us : float or ndarray
+        Times, µs.
+    sweep : SweepConfig
+
+    Returns
+    -------
+    column : float or ndarray
+        ``centre + amplitude·sin(2π·f·t)``, px.
+
+    Examples
+    --------
+    >>> float(sweep_column(0, SweepConfig()))
+    64.0
+    """
+    t_s = np.asarray(t_us, np.float64) * 1e-6
+    if sweep.profile == "accelerating":
+        # a triangle wave of velocity: u in [0, 4) ramps; its integral P runs 0 -> 1 -> 0
+        span = sweep.peak_speed_px_s * sweep.ramp_s
+        u = np.mod(t_s / sweep.ramp_s, 4.0)
+        half = np.where(u < 2, u, u - 2)
+        p = np.where(half < 1, half ** 2 / 2, 1 - (2 - half) ** 2 / 2)
+        return sweep.centre_px - span / 2 + span * np.where(u < 2, p, 1 - p)
+    phase = 2 * np.pi * sweep.frequency_hz * t_s
+    return sweep.centre_px + sweep.amplitude_px * np.sin(phase)
+
+
+def edge_crossings(t_us: np.ndarray, position: np.ndarray):
+    """When a vertical edge sampled at ``t_us`` crosses pixel centres (integer columns).
+
+    Parameters
+    ----------
+    t_us, position : (N,) float ndarray
+        Sample times (µs) and the edge's column there (px); it must move less than 1 px per
+        sample.
+
+    Returns
+    -------
+    t : (M,) float ndarray
+        Crossing times, µs (linear interpolation between samples).
+    column : (M,) int64 ndarray
+        The pixel column crossed.
+    increasing : (M,) bool ndarray
+        Whether the edge was moving to the right.
+
+    Examples
+    --------
+    >>> t, c, up = edge_crossings(np.array([0.0, 10.0, 20.0]), np.array([0.5, 1.5, 0.5]))
+    >>> t.tolist(), c.tolist(), up.tolist()
+    ([5.0, 15.0], [1, 1], [True, False])
+    """
+    cell = np.floor(position)
+    if np.any(np.abs(np.diff(cell)) > 1):
+        raise ValueError("edge_crossings: the edge moves 1 px or more per sample; sample finer")
+    k = np.flatnonzero(cell[1:] != cell[:-1])
+    column = np.maximum(cell[k], cell[k + 1])
+    frac = (column - position[k]) / (position[k + 1] - position[k])
+    t = t_us[k] + frac * (t_us[k + 1] - t_us[k])
+    return t, column.astype(np.int64), position[k + 1] > position[k]
+
+
+def _edge_events(t_us, position, rows, on_when_increasing, sweep, rng):
+    """(t, x, y, p) columns of one moving vertical edge over ``rows``."""
+    t, col, up = edge_crossings(t_us, position)
+    inside = (col >= 0) & (col < 128)
+    t, col, up = t[inside], col[inside], up[inside]
+    c, r = np.nonzero(rng.random((t.size, rows.size)) >= sweep.drop)
+    c, r = np.repeat(c, sweep.events_per_crossing), np.repeat(r, sweep.events_per_crossing)
+    return (t[c] + rng.exponential(sweep.jitter_us, c.size), col[c], rows[r],
+            up[c] == on_when_increasing)
+
+
+def pole_events(width_px: float, scene: SceneConfig, sweep: SweepConfig, rng):
+    """Event columns of the dark pole's two edges on the 128 × 128 sensor.
+
+    When the dark pole moves right its trailing (left) edge turns pixels brighter (ON) and
+    its leading edge darker (OFF); moving left, the reverse (as
+    :func:`pole_pair`).
+
+    Parameters
+    ----------
+    width_px : float
+        Distance between the edges, px.
+    scene : SceneConfig
+        Its ``pole_rows`` are the rows the pole covers.
+    sweep : SweepConfig
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    t, x, y, p : (N,) ndarray
+        Unsorted float times (µs), columns, rows and polarities (True = ON).
+    """
+    t = np.arange(0, sweep.duration_s * 1e6 + sweep.step_us, sweep.step_us, np.float64)
+    centre = sweep_column(t, sweep)
+    rows = np.arange(*scene.pole_rows)
+    left = _edge_events(t, centre - width_px / 2, rows, True, sweep, rng)
+    right = _edge_events(t, centre + width_px / 2, rows, False, sweep, rng)
+    return tuple(np.concatenate(pair) for pair in zip(left, right, strict=True))
+
+
+def _one_stripe(scene: SceneConfig, duration_us: float, jitter_us: float, rng):
+    """(t, x, y, p) of one dark stripe moving along its normal for a while."""
+    yy, xx = (a.ravel() for a in np.mgrid[0:128, 0:128])
+    th = np.deg2rad(rng.uniform(0, 180))
+    d = xx * np.sin(th) + yy * np.cos(th)
+    along = xx * np.cos(th) - yy * np.sin(th)
+    half = rng.uniform(*scene.stripe_width_px) / 2
+    v = rng.choice([-1, 1]) * rng.uniform(*scene.stripe_speed_px_s) * 1e-6  # px/µs
+    t0 = rng.uniform(0, duration_us)
+    life = rng.uniform(*scene.stripe_life_s) * 1e6
+    r0 = rng.uniform(d.min(), d.max())
+    keep = (rng.random(d.size) < rng.uniform(*scene.stripe_fill)) & (yy >= scene.stripe_min_row)
+    keep &= np.abs(along - rng.uniform(along.min(), along.max())) < rng.uniform(
+        *scene.stripe_length_px) / 2
+    parts = []
+    for edge, on in ((-half, v > 0), (half, v < 0)):  # a dark stripe: trailing edge ON
+        tc = t0 + (d - (r0 + edge)) / v
+        m = keep & (tc >= t0) & (tc <= t0 + life)
+        parts.append((tc[m] + rng.exponential(jitter_us, m.sum()), xx[m], yy[m],
+                      np.full(m.sum(), on)))
+    return tuple(np.concatenate(pair) for pair in zip(*parts, strict=True))
+
+
+def stripe_events(scene: SceneConfig, sweep: SweepConfig, rng):
+    """Event columns of the scene's stripes: thin dark lines at random angles, each moving
+    along its normal, whose two edges look like a width-2 pole.
+
+    Parameters
+    ----------
+    scene : SceneConfig
+    sweep : SweepConfig
+        Its ``duration_s`` and ``jitter_us`` apply.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    t, x, y, p : (N,) ndarray
+        As :func:`pole_events`.
+    """
+    n = rng.poisson(scene.stripes_per_s * sweep.duration_s)
+    parts = [_one_stripe(scene, sweep.duration_s * 1e6, sweep.jitter_us, rng) for _ in range(n)]
+    if not parts:
+        return tuple(np.empty(0) for _ in range(4))
+    return tuple(np.concatenate(col) for col in zip(*parts, strict=True))
+
+
+def synthetic_events(scene: SceneConfig, width_px: float, sweep: SweepConfig, rng):
+    """One synthetic case: the pole, the stripes and uniform noise, as a sorted event array.
+
+    Parameters
+    ----------
+    scene : SceneConfig
+    width_px : float
+        The pole's width, px.
+    sweep : SweepConfig
+    rng : numpy.random.Generator or int
+        Randomness; the same seed gives the same events.
+
+    Returns
+    -------
+    events : (N,) structured ndarray of :data:`~eventkit.events.EVENT_DTYPE`
+    """
+    rng = np.random.default_rng(rng)
+    pole = pole_events(width_px, scene, sweep, rng)
+    stripes = stripe_events(scene, sweep, rng)
+    n = rng.poisson(scene.noise_hz * sweep.duration_s)
+    noise = (rng.uniform(0, sweep.duration_s * 1e6, n), rng.integers(0, 128, n),
+             rng.integers(0, 128, n), rng.integers(0, 2, n))
+    t, x, y, p = (np.concatenate(c) for c in zip(pole, stripes, noise, strict=True))
+    order = np.argsort(t, kind="stable")
+    return make_events(np.rint(t[order]).astype(np.int64), x[order], y[order], p[order])

@@ -15,34 +15,18 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import h5py
 import pandas as pd
 
 from eventkit.config import parse_set
 from eventkit.errors import ConfigError, EventkitError, printable
 from eventkit.h5out import partial_path
+from eventkit.replayfile import has_group, is_complete
 from pipelines.executors import Task, run_tasks
 from pipelines.replay import output_path, replay_file
 
 PRELOAD = ("pipelines.warmup", "pipelines.headmotion", "pipelines.metrics")
 """What a replay worker needs: the pipeline with numba's kernels loaded, and the modules
 replay imports lazily (the head-motion fit pulls in scipy)."""
-
-
-def _complete(path: Path) -> bool:
-    try:
-        with h5py.File(path, "r") as h5:
-            return bool(h5.attrs.get("complete", False))
-    except OSError:
-        return False
-
-
-def _has_ground_truth(path: Path) -> bool:
-    try:
-        with h5py.File(path, "r") as h5:
-            return "ground_truth" in h5
-    except OSError:
-        return False
 
 
 def replay_task(path: str, *, stage: str, out: str | None, sets: Sequence[str] = (),
@@ -54,7 +38,7 @@ def replay_task(path: str, *, stage: str, out: str | None, sets: Sequence[str] =
     src = Path(path)
     target = output_path(src, out, many=many)
     row: dict[str, Any] = {"file": src.name, "output": str(target)}
-    if resume and _complete(target):
+    if resume and is_complete(target):
         row["status"] = "skipped (complete)"
     else:
         result = replay_file(src, stage=stage, out=target, sets=sets, force=force or resume,
@@ -63,7 +47,7 @@ def replay_task(path: str, *, stage: str, out: str | None, sets: Sequence[str] =
                 "real_time_factor": result.duration_s / result.seconds
                 if result.seconds > 0 else None}
         row |= {f"rows_{k}": v for k, v in result.rows.items()}
-    if metrics and _has_ground_truth(src):
+    if metrics and has_group(src, "ground_truth"):
         from pipelines.metrics import recording_metrics
 
         row |= {k: v for k, v in recording_metrics(src, target).items() if k != "file"}

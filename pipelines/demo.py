@@ -22,6 +22,7 @@ from eventkit.convert import convert
 from eventkit.events import make_events
 from eventkit.info import info
 from eventkit.recording import RecordingWriter
+from eventkit.replayfile import ReplayFile
 from eventkit.synthetic import pole_pair
 from pipelines.metrics import recording_metrics
 from pipelines.pole_metrics import is_good
@@ -66,8 +67,9 @@ def synthetic_approach(duration_s: float = 10.0, *, rate_eps: float = 60_000,
 def score(replay_path: Path, duration_s: float) -> dict:
     """Good and any-detection rates and median errors of the replayed poles vs the truth."""
     t0, column, width = approach_truth(duration_s)
-    with _open(replay_path) as h5:
-        t, w, off = (h5[f"pole/{k}"][()] for k in ("t", "width", "offset"))
+    with ReplayFile(replay_path) as replay:
+        pole = replay.columns("pole")
+    t, w, off = (pole[k] for k in ("t", "width", "offset"))
     slot = t // SLOT_US - 1
     # the robust detector reports the column at the slot's end: compare with the next start
     col_end = np.interp(t, np.r_[t0, t0[-1] + SLOT_US], np.r_[column, column[-1]])
@@ -78,12 +80,6 @@ def score(replay_path: Path, duration_s: float) -> dict:
         "median_width_error_px": round(float(np.median(np.abs(w - width[slot]))), 2),
         "median_column_error_px": round(float(np.median(np.abs(off - col_end))), 2),
     }
-
-
-def _open(path: Path):
-    import h5py
-
-    return h5py.File(path, "r")
 
 
 def synthetic_demo(out: Path, duration_s: float) -> dict:

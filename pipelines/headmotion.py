@@ -27,7 +27,9 @@ The mean path (``mean_path`` attribute) is the centred moving average of the cam
 harmonic of it, and follows a curved path) when the analysed span holds at least
 :data:`MIN_PERIODS_MOVING_AVERAGE` periods; half a period is lost at each end. Shorter spans
 use the least-squares straight line, oriented from the first to the last position, as the
-calibration does (``line``, :func:`recorders.calibration.lateral_offsets`).
+calibration does (``line``). Both mean paths are :mod:`eventkit.headmotion`'s
+(:func:`~eventkit.headmotion.lateral_moving_average`,
+:func:`~eventkit.headmotion.lateral_line`).
 """
 
 from __future__ import annotations
@@ -39,7 +41,12 @@ from typing import Any
 import numpy as np
 
 from eventkit.errors import EventkitError
-from eventkit.headmotion import analyse_head_motion, fit_camera_offset_model
+from eventkit.headmotion import (  # noqa: F401  (lateral_*: re-exported, their old home)
+    analyse_head_motion,
+    fit_camera_offset_model,
+    lateral_line,
+    lateral_moving_average,
+)
 from eventkit.recording import Recording
 
 MIN_PERIODS_MOVING_AVERAGE = 3.0
@@ -57,92 +64,6 @@ def gait_frequency_hz(config: dict[str, Any]) -> float:
     except (KeyError, TypeError, ValueError):
         return math.nan
     return value if value > 0 and math.isfinite(value) else math.nan
-
-
-def lateral_line(t_us, xy) -> np.ndarray:
-    """Signed distance from the least-squares straight path, m (+ = right of travel).
-
-    The path runs through the mean position along the direction from the first to the last
-    position; the part of the offset linear in time (a slightly oblique path) is removed.
-    The same computation as :func:`recorders.calibration.lateral_offsets`, without MuJoCo.
-
-    Examples
-    --------
-    >>> t = np.arange(0, 10_000_000, 10_000)
-    >>> y = 0.04e-6 * t                                      # heading +y at 0.04 m/s
-    >>> x = -0.1 * np.sin(2 * np.pi * 0.32e-6 * t)           # swinging to the left first
-    >>> lat = lateral_line(t, np.stack([x, y], axis=1))
-    >>> round(float(lat.max()), 1), bool(lat[78] < 0)       # 0.1 m; left at a quarter period
-    (0.1, True)
-    """
-    t = np.asarray(t_us, np.float64)
-    xy = np.asarray(xy, np.float64)
-    direction = xy[-1] - xy[0]
-    norm = float(np.hypot(*direction))
-    if norm == 0:
-        raise EventkitError("headmotion: the camera did not move; no direction of travel")
-    direction = direction / norm
-    right = np.array([direction[1], -direction[0]])
-    lateral = (xy - xy.mean(axis=0)) @ right
-    tt = (t - t.mean()) * 1e-6
-    return lateral - (tt @ lateral) / (tt @ tt) * tt
-
-
-def _box_kernel(width_samples: float) -> np.ndarray:
-    """Discrete box of length ``width_samples`` (fractional): each sample weighs the overlap
-    of its cell ``[k − ½, k + ½]`` with ``[−w/2, w/2]``; the weights sum to 1."""
-    r = width_samples / 2
-    k = np.arange(-math.ceil(r), math.ceil(r) + 1, dtype=np.float64)
-    w = np.clip(np.minimum(r, k + 0.5) - np.maximum(-r, k - 0.5), 0.0, 1.0)
-    return w / w.sum()
-
-
-def lateral_moving_average(t_us, xy, period_s: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """Signed distance from the moving-average path, m (+ = right of travel).
-
-    The mean path is the centred moving average of ``xy`` over exactly ``period_s`` (one gait
-    period), which removes a periodic swing of that period and its harmonics and follows a
-    curving path; the direction of travel is the mean path's local tangent.
-
-    Returns
-    -------
-    t_us : (M,) int64
-        The samples where the whole window fits (half a period lost at each end).
-    lateral : (M,) float64
-        m.
-    speed_m_s : float
-        Arc length of the mean path over its duration.
-
-    Examples
-    --------
-    >>> t = np.arange(0, 20_000_000, 10_000)
-    >>> s = 0.04e-6 * t                                       # 0.04 m/s along a circle
-    >>> rad = 2.0                                             # of radius 2 m (turning left)
-    >>> c = np.stack([rad * np.sin(s / rad), rad * (1 - np.cos(s / rad))], axis=1)
-    >>> normal = np.stack([np.sin(s / rad), -np.cos(s / rad)], axis=1)   # right of travel
-    >>> xy = c + 0.05 * np.sin(2 * np.pi * 0.32e-6 * t)[:, None] * normal
-    >>> tt, lat, v = lateral_moving_average(t, xy, 1 / 0.32)
-    >>> round(float(np.abs(lat).max()), 3), round(v, 3)
-    (0.05, 0.04)
-    """
-    t = np.asarray(t_us, np.int64)
-    xy = np.asarray(xy, np.float64)
-    dt = float(np.median(np.diff(t))) * 1e-6
-    kernel = _box_kernel(period_s / dt)
-    half = kernel.size // 2
-    if t.size < kernel.size + 2:
-        raise EventkitError(f"headmotion: {t.size} samples span less than one gait period "
-                            f"({period_s:.3g} s)")
-    mean = np.stack([np.convolve(xy[:, j], kernel, mode="valid") for j in range(2)], axis=1)
-    inner = slice(half, t.size - half)
-    tangent = np.gradient(mean, axis=0)
-    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-    right = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
-    lateral = np.sum((xy[inner] - mean) * right, axis=1)
-    t_in = t[inner]
-    length = float(np.sum(np.linalg.norm(np.diff(mean, axis=0), axis=1)))
-    speed = float(length / ((t_in[-1] - t_in[0]) * 1e-6))
-    return t_in.copy(), lateral, speed
 
 
 def straight_segments(t_us, command) -> list[tuple[int, int]]:

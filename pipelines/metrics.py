@@ -20,17 +20,17 @@ import json
 import math
 import os
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import h5py
-import hdf5plugin  # noqa: F401  (registers the Blosc filter)
 import numpy as np
 import pandas as pd
 
-from eventkit.errors import EventkitError, printable
+from eventkit.errors import CorruptFileError, EventkitError, printable
 from eventkit.h5out import written_atomically
 from eventkit.recording import Recording
+from eventkit.replayfile import ReplayFile, group_columns, plain
 from pipelines.headmotion import GROUP as HEADMOTION_GROUP
 from pipelines.headmotion import gait_frequency_hz, headmotion_group
 from pipelines.pole_metrics import (  # noqa: F401  (re-exported: the metrics' one namespace)
@@ -193,18 +193,38 @@ def headmotion_metrics(frequency_hz: float, amplitude_m: float, t_us, reconstruc
 
 # --- one recording ------------------------------------------------------------------------
 
-def _read(h5: h5py.File, group: str) -> dict[str, np.ndarray] | None:
-    if group not in h5 or not isinstance(h5[group], h5py.Group):
-        return None
-    g = h5[group]
-    return {k: v[()] for k, v in g.items() if isinstance(v, h5py.Dataset)}
+HEADMOTION_KEYS = ("headmotion_frequency_hz", "headmotion_amplitude_m", "headmotion_model_a",
+                   "headmotion_model_b", "headmotion_frequency_rel_err",
+                   "headmotion_amplitude_truth_m", "headmotion_fit_residual_amplitude_rel",
+                   "headmotion_fit_residual_rms_m")
+"""The head-motion columns of a row (NaN where the analysis is not available)."""
 
 
-def _config(attrs: Mapping[str, Any]) -> dict[str, Any]:
-    try:
-        return json.loads(attrs.get("config", "{}"))
-    except (TypeError, json.JSONDecodeError):
-        return {}
+@dataclass(frozen=True, kw_only=True, eq=False)
+class _Inputs:
+    """What one row is computed from: the recording's groups and the evaluated outputs."""
+
+    truth: dict[str, np.ndarray]
+    """``/ground_truth``."""
+    rec_config: dict[str, Any]
+    """The recording's ``config``."""
+    attrs: dict[str, Any]
+    """The recording's root attributes."""
+    scene: str
+    online: dict[str, dict[str, np.ndarray] | None]
+    """``/online/{pole,depth,control}``."""
+    calibration: dict[str, Any]
+    """``/online/headmotion``'s attributes (the head-motion calibration)."""
+    width: int
+    evaluated: str
+    """``replay`` or ``online``."""
+    groups: dict[str, dict[str, np.ndarray] | None]
+    """The evaluated ``pole``, ``depth``, ``control`` groups."""
+    config: dict[str, Any]
+    """The evaluated outputs' configuration."""
+    headmotion: tuple[str, dict[str, Any], tuple[np.ndarray, ...]] | EventkitError
+    """:func:`_headmotion`: where the analysis comes from (``replay`` or ``computed``), its
+    attributes and series, or why there is none."""
 
 
 def _get(config: Mapping[str, Any], section: str, key: str, default=None):
@@ -212,12 +232,184 @@ def _get(config: Mapping[str, Any], section: str, key: str, default=None):
     return value.get(key, default) if isinstance(value, Mapping) else default
 
 
-def _py(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, bytes):
-        return value.decode()
-    return value
+def _read_replay(replay_path: Path, recording_path: Path):
+    """The replay's evaluated groups, configuration and ``/headmotion`` (attrs, datasets)."""
+    with ReplayFile(replay_path) as replay:
+        # replay stores the input's name as printable() text (HDF5 strings are UTF-8)
+        made_from = Path(replay.input).name
+        if made_from and made_from != printable(recording_path.name):
+            raise EventkitError(
+                f"{replay_path}: is the replay of {made_from}, not of "
+                f"{recording_path.name}; pass the matching pair")
+        groups = {g: replay.columns(g) for g in ("pole", "depth", "control")}
+        try:
+            config = replay.config
+        except CorruptFileError:
+            config = {}
+        hm = None
+        if HEADMOTION_GROUP in replay:
+            hm = (replay.group_attrs(HEADMOTION_GROUP) or {},
+                  replay.columns(HEADMOTION_GROUP) or {})
+    return groups, config, hm
+
+
+def _headmotion(rec: Recording, stored):
+    """The head-motion analysis the row reports: ``(source, attrs, (model_t, model_y,
+    truth_t, truth_y))``, or the :class:`EventkitError` saying why there is none.
+
+    The replay's ``/headmotion`` (``stored``: attrs, datasets) when it holds the analysis;
+    it is computed from the recording's ground truth (:func:`headmotion_group`) only when
+    the replay has none, or lacks one of its series (an older replay), which the computed
+    analysis then fills in.
+    """
+    if stored is not None and "frequency_hz" in stored[0] and {
+            "t", "measured", "lateral"} <= stored[1].keys():
+        attrs, data = stored
+        return "replay", attrs, (data["t"], data["lateral"], data["t"], data["measured"])
+    try:
+        c_attrs, c_data = headmotion_group(rec)
+    except EventkitError as e:
+        return e
+    source, attrs, data = "computed", c_attrs, c_data
+    if stored is not None and "frequency_hz" in stored[0]:
+        source, attrs, data = "replay", *stored
+    truth = ((data["t"], data["measured"]) if "measured" in data and "t" in data
+             else (c_data["t"], c_data["measured"]))
+    return source, attrs, (data.get("t", c_data["t"]), data.get("lateral", c_data["lateral"]),
+                           *truth)
+
+
+def _read_inputs(recording_path: Path, replay_path: Path | None) -> _Inputs:
+    with Recording(recording_path) as rec:
+        h5 = rec.h5
+        if "ground_truth/t" not in h5:
+            raise EventkitError(
+                f"{recording_path}: metrics need /ground_truth (a simulated recording from "
+                f"eventkit record); this file has none (source={rec.meta.source!r})")
+        online = {g: group_columns(h5, f"online/{g}") for g in ("pole", "depth", "control")}
+        rec_config = dict(rec.config)
+        stored = None
+        if replay_path is not None:
+            groups, config, stored = _read_replay(replay_path, recording_path)
+        else:
+            groups, config = online, rec_config
+        return _Inputs(
+            truth=group_columns(h5, "ground_truth"), rec_config=rec_config,
+            attrs={k: plain(v) for k, v in h5.attrs.items()},
+            scene=str(plain(h5["scene"].attrs.get("name", ""))) if "scene" in h5 else "",
+            online=online,
+            calibration=({k: plain(v) for k, v in h5["online/headmotion"].attrs.items()}
+                         if "online/headmotion" in h5 else {}),
+            width=rec.width, evaluated="online" if replay_path is None else "replay",
+            groups=groups, config=config, headmotion=_headmotion(rec, stored))
+
+
+def _identity(inp: _Inputs, recording_path: Path, replay_path: Path | None) -> dict[str, Any]:
+    """What the row is of: files, scene, seed, methods, outcome, run length."""
+    outcome = str(inp.attrs.get("outcome", ""))
+    t_gt = inp.truth["t"].astype(np.int64)
+    dist = inp.truth.get("pole_distance", np.empty(0))
+    return {
+        "file": recording_path.name,
+        "replay": replay_path.name if replay_path is not None else "",
+        "evaluated": inp.evaluated,
+        "scene": inp.scene,
+        "seed": int(_get(inp.rec_config, "record", "seed", -1)),
+        "detector": str(_get(inp.config, "perception", "detector", "")),
+        "pole_method": str(_get(inp.config, "pole", "method", "")),
+        "depth_method": str(_get(inp.config, "control", "depth", "")),
+        "outcome": outcome,
+        "reached": outcome == "reached",
+        "t_end_s": float(t_gt[-1] / 1e6) if t_gt.size else NAN,
+        "final_distance_m": float(dist[-1]) if dist.size else NAN,
+    }
+
+
+def _pole_row(inp: _Inputs) -> dict[str, Any]:
+    """Pole detection against the true width and column (docs/metrics.md, "Pole")."""
+    gt, width = inp.truth, inp.width
+    t_gt = gt["t"].astype(np.int64)
+    slot_ms = _get(inp.config, "pole", "slot_ms", None)
+    if slot_ms is None:
+        slot_ms = _get(inp.rec_config, "pole", "slot_ms", DEFAULT_SLOT_MS)
+    slot_us = int(round(float(slot_ms) * 1000))
+    poles = inp.groups.get("pole")
+    if poles is None:  # a replay that stopped at the snn stage
+        poles = {"t": np.empty(0, np.int64), "width": np.empty(0), "offset": np.empty(0)}
+    det = pole_detection(poles["t"], slot_us, t_gt, gt["pole_width_px"], gt["pole_offset_px"],
+                         sensor_width=width)
+    good = pole_good(poles["t"], poles["width"], poles["offset"], slot_us, t_gt,
+                     gt["pole_width_px"], gt["pole_offset_px"], sensor_width=width)
+    row: dict[str, Any] = {"pole_slot_ms": float(slot_ms)}
+    row.update({f"pole_{k}": v for k, v in good.items()})
+    row.update({f"pole_{k}": v for k, v in det.items()})
+    if inp.groups.get("pole") is None:
+        row["pole_any_detection_rate"] = row["pole_good_rate"] = NAN
+    row.update(pole_errors(poles["t"], poles["width"], poles["offset"], t_gt,
+                           gt["pole_width_px"], gt["pole_offset_px"], sensor_width=width))
+    return row
+
+
+def _depth_row(inp: _Inputs) -> dict[str, Any]:
+    """Both depth estimators against the true depth, overall, over the approach and per
+    true-depth bin (docs/metrics.md, "Depth")."""
+    depth, t_gt, truth = inp.groups.get("depth"), inp.truth["t"], inp.truth["pole_depth"]
+    scopes = [("", None), ("_approach", APPROACH_M)] + [
+        (f"_{lo:g}_{hi:g}m", (lo, hi)) for lo, hi in DEPTH_BINS_M]
+    row: dict[str, Any] = {}
+    for name, column in (("paper", "distance"), ("robust", "distance_robust")):
+        for scope, rng in scopes:
+            if depth is not None:
+                r = depth_errors(depth["t"], depth[column], t_gt, truth, depth_range_m=rng)
+            else:
+                r = depth_errors([], [], t_gt, truth, depth_range_m=rng)
+            keys = r if not scope[1:2].isdigit() else ("n", "rel_err_median")
+            row.update({f"depth_{name}{scope}_{k}": r[k] for k in keys})
+    return row
+
+
+def _headmotion_row(inp: _Inputs) -> dict[str, Any]:
+    """The head's swing against the gait and its own ground truth, and the calibration the
+    recorder used (docs/metrics.md, "Head motion")."""
+    f_gait = gait_frequency_hz(inp.rec_config)
+    row: dict[str, Any] = {"gait_frequency_hz": f_gait, **dict.fromkeys(HEADMOTION_KEYS, NAN),
+                           "headmotion_source": "", "headmotion_segment": ""}
+    if isinstance(inp.headmotion, EventkitError):
+        row["headmotion_source"] = f"error: {inp.headmotion}"
+    else:
+        source, attrs, (model_t, model_y, truth_t, truth_y) = inp.headmotion
+        row.update({
+            "headmotion_source": source,
+            "headmotion_segment": str(attrs.get("segment", "")),
+            "headmotion_frequency_hz": float(attrs["frequency_hz"]),
+            "headmotion_amplitude_m": float(attrs["amplitude_m"]),
+            "headmotion_model_a": float(attrs.get("model_a", NAN)),
+            "headmotion_model_b": float(attrs.get("model_b", NAN)),
+        })
+        row.update(headmotion_metrics(row["headmotion_frequency_hz"],
+                                      row["headmotion_amplitude_m"], model_t, model_y,
+                                      truth_t, truth_y,
+                                      gait_frequency=f_gait if f_gait > 0 else NAN))
+    row["calibration_frequency_hz"] = float(inp.calibration.get("frequency_hz", NAN))
+    row["calibration_amplitude_m"] = float(inp.calibration.get("amplitude_m", NAN))
+    return row
+
+
+def _control_row(inp: _Inputs) -> dict[str, Any]:
+    """The decisions: how many, how often they switch, and (replay) agreement with the
+    online ones (docs/metrics.md, "Control")."""
+    mine, theirs = inp.groups.get("control"), inp.online.get("control")
+    row: dict[str, Any] = {
+        "control_n": int(mine["t"].size) if mine is not None else 0,
+        "control_n_online": int(theirs["t"].size) if theirs is not None else 0,
+    }
+    if inp.evaluated == "replay" and mine is not None and theirs is not None:
+        agree = command_agreement(mine["t"], mine["command"], theirs["t"], theirs["command"])
+    else:
+        agree = {"matched": 0, "agreement": NAN, "identical": False}
+    row.update({f"control_{k}": v for k, v in agree.items()})
+    row["control_switches"] = command_switches(mine["command"]) if mine is not None else 0
+    return row
 
 
 def recording_metrics(recording_path: str | os.PathLike,
@@ -237,6 +429,9 @@ def recording_metrics(recording_path: str | os.PathLike,
     -------
     dict
         ``{name: float | int | bool | str}``, every key always present; see docs/metrics.md.
+        One stage at a time: what the row is of, pole, depth, head motion (the replay's
+        ``/headmotion`` group when it holds the analysis, else computed from the
+        recording's ground truth), control.
 
     Raises
     ------
@@ -245,144 +440,11 @@ def recording_metrics(recording_path: str | os.PathLike,
         not readable, or the replay's ``input`` attribute names another file.
     """
     recording_path = Path(recording_path)
-    with Recording(recording_path) as rec:
-        h5 = rec.h5
-        if "ground_truth/t" not in h5:
-            raise EventkitError(
-                f"{recording_path}: metrics need /ground_truth (a simulated recording from "
-                f"eventkit record); this file has none (source={rec.meta.source!r})")
-        gt = _read(h5, "ground_truth")
-        rec_config = dict(rec.config)
-        attrs = {k: _py(v) for k, v in h5.attrs.items()}
-        scene = _py(h5["scene"].attrs.get("name", "")) if "scene" in h5 else ""
-        online = {g: _read(h5, f"online/{g}") for g in ("pole", "depth", "control")}
-        calibration = ({k: _py(v) for k, v in h5["online/headmotion"].attrs.items()}
-                       if "online/headmotion" in h5 else {})
-        try:
-            computed = headmotion_group(rec)
-        except EventkitError as e:
-            computed = e
-        width = rec.width
-
-    if replay_path is not None:
-        from pipelines.replay import open_replay
-
-        replay_path = Path(replay_path)
-        with open_replay(replay_path) as f:
-            made_from = Path(str(_py(f.attrs.get("input", "")))).name
-            # replay stores the input's name as printable() text (HDF5 strings are UTF-8)
-            if made_from and made_from != printable(recording_path.name):
-                raise EventkitError(
-                    f"{replay_path}: is the replay of {made_from}, not of "
-                    f"{recording_path.name}; pass the matching pair")
-            groups = {g: _read(f, g) for g in ("pole", "depth", "control")}
-            replay_config = _config(f.attrs)
-            hm = None
-            if HEADMOTION_GROUP in f:
-                hm = ({k: _py(v) for k, v in f[HEADMOTION_GROUP].attrs.items()},
-                      _read(f, HEADMOTION_GROUP))
-        evaluated = "replay"
-    else:
-        groups, replay_config, hm, evaluated = online, rec_config, None, "online"
-
-    row: dict[str, Any] = {
-        "file": recording_path.name,
-        "replay": replay_path.name if replay_path is not None else "",
-        "evaluated": evaluated,
-        "scene": str(scene),
-        "seed": int(_get(rec_config, "record", "seed", -1)),
-        "detector": str(_get(replay_config, "perception", "detector", "")),
-        "pole_method": str(_get(replay_config, "pole", "method", "")),
-        "depth_method": str(_get(replay_config, "control", "depth", "")),
-        "outcome": str(attrs.get("outcome", "")),
-        "reached": str(attrs.get("outcome", "")) == "reached",
-    }
-    t_gt = gt["t"].astype(np.int64)
-    row["t_end_s"] = float(t_gt[-1] / 1e6) if t_gt.size else NAN
-    dist = gt.get("pole_distance", np.empty(0))
-    row["final_distance_m"] = float(dist[-1]) if dist.size else NAN
-
-    # pole
-    slot_ms = _get(replay_config, "pole", "slot_ms", None)
-    if slot_ms is None:
-        slot_ms = _get(rec_config, "pole", "slot_ms", DEFAULT_SLOT_MS)
-    slot_us = int(round(float(slot_ms) * 1000))
-    poles = groups.get("pole")
-    if poles is None:  # a replay that stopped at the snn stage
-        poles = {"t": np.empty(0, np.int64), "width": np.empty(0), "offset": np.empty(0)}
-    det = pole_detection(poles["t"], slot_us, t_gt, gt["pole_width_px"], gt["pole_offset_px"],
-                         sensor_width=width)
-    good = pole_good(poles["t"], poles["width"], poles["offset"], slot_us, t_gt,
-                     gt["pole_width_px"], gt["pole_offset_px"], sensor_width=width)
-    row["pole_slot_ms"] = float(slot_ms)
-    row.update({f"pole_{k}": v for k, v in good.items()})
-    row.update({f"pole_{k}": v for k, v in det.items()})
-    if "pole" not in groups or groups["pole"] is None:
-        row["pole_any_detection_rate"] = row["pole_good_rate"] = NAN
-    row.update(pole_errors(poles["t"], poles["width"], poles["offset"], t_gt,
-                           gt["pole_width_px"], gt["pole_offset_px"], sensor_width=width))
-
-    # depth
-    depth = groups.get("depth")
-    scopes = [("", None), ("_approach", APPROACH_M)] + [
-        (f"_{lo:g}_{hi:g}m", (lo, hi)) for lo, hi in DEPTH_BINS_M]
-    for name, column in (("paper", "distance"), ("robust", "distance_robust")):
-        for scope, rng in scopes:
-            if depth is not None:
-                r = depth_errors(depth["t"], depth[column], t_gt, gt["pole_depth"],
-                                 depth_range_m=rng)
-            else:
-                r = depth_errors([], [], t_gt, gt["pole_depth"], depth_range_m=rng)
-            keys = r if not scope[1:2].isdigit() else ("n", "rel_err_median")
-            row.update({f"depth_{name}{scope}_{k}": r[k] for k in keys})
-
-    # head motion
-    f_gait = gait_frequency_hz(rec_config)
-    row["gait_frequency_hz"] = f_gait
-    hm_keys = ("headmotion_frequency_hz", "headmotion_amplitude_m", "headmotion_model_a",
-               "headmotion_model_b", "headmotion_frequency_rel_err",
-               "headmotion_amplitude_truth_m", "headmotion_fit_residual_amplitude_rel",
-               "headmotion_fit_residual_rms_m")
-    row.update(dict.fromkeys(hm_keys, NAN))
-    row["headmotion_source"] = ""
-    row["headmotion_segment"] = ""
-    if isinstance(computed, EventkitError):
-        row["headmotion_source"] = f"error: {computed}"
-    else:
-        c_attrs, c_data = computed
-        source, h_attrs, h_data = "computed", c_attrs, c_data
-        if hm is not None and "frequency_hz" in hm[0]:
-            source, h_attrs, h_data = "replay", hm[0], hm[1] or {}
-        truth_t, truth_y = c_data["t"], c_data["measured"]
-        if "measured" in h_data and "t" in h_data:
-            truth_t, truth_y = h_data["t"], h_data["measured"]
-        rec_t = h_data.get("t", c_data["t"])
-        rec_y = h_data.get("lateral", c_data["lateral"])
-        row.update({
-            "headmotion_source": source,
-            "headmotion_segment": str(h_attrs.get("segment", "")),
-            "headmotion_frequency_hz": float(h_attrs["frequency_hz"]),
-            "headmotion_amplitude_m": float(h_attrs["amplitude_m"]),
-            "headmotion_model_a": float(h_attrs.get("model_a", NAN)),
-            "headmotion_model_b": float(h_attrs.get("model_b", NAN)),
-        })
-        row.update(headmotion_metrics(row["headmotion_frequency_hz"],
-                                      row["headmotion_amplitude_m"], rec_t, rec_y,
-                                      truth_t, truth_y,
-                                      gait_frequency=f_gait if f_gait > 0 else NAN))
-    row["calibration_frequency_hz"] = float(calibration.get("frequency_hz", NAN))
-    row["calibration_amplitude_m"] = float(calibration.get("amplitude_m", NAN))
-
-    # control
-    mine, theirs = groups.get("control"), online.get("control")
-    row["control_n"] = int(mine["t"].size) if mine is not None else 0
-    row["control_n_online"] = int(theirs["t"].size) if theirs is not None else 0
-    if evaluated == "replay" and mine is not None and theirs is not None:
-        agree = command_agreement(mine["t"], mine["command"], theirs["t"], theirs["command"])
-    else:
-        agree = {"matched": 0, "agreement": NAN, "identical": False}
-    row.update({f"control_{k}": v for k, v in agree.items()})
-    row["control_switches"] = command_switches(mine["command"]) if mine is not None else 0
+    replay_path = None if replay_path is None else Path(replay_path)
+    inp = _read_inputs(recording_path, replay_path)
+    row = _identity(inp, recording_path, replay_path)
+    for stage in (_pole_row, _depth_row, _headmotion_row, _control_row):
+        row |= stage(inp)
     return _lead(row, LEADING)
 
 
@@ -417,7 +479,7 @@ def metrics_table(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
 
 
 def _json_value(value: Any) -> Any:
-    value = _py(value)
+    value = plain(value)
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value

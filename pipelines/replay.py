@@ -13,11 +13,9 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 from tqdm import tqdm
 
-from eventkit import h5in
 from eventkit._version import __version__
 from eventkit.config import apply_overrides, dumps, from_jsonable
 from eventkit.errors import ConfigError, EventkitError, printable
@@ -25,6 +23,7 @@ from eventkit.h5out import H5Output
 from eventkit.importers import detect_format, open_source
 from eventkit.perception import GROUP_DTYPES, Perception, default_configs
 from eventkit.recording import Recording
+from eventkit.replayfile import open_replay  # noqa: F401  (re-exported: its old home)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -112,19 +111,6 @@ FFT analysis of the head's trajectory, from ground truth) is not part of the eve
 
 _CHAIN_STAGE = {"snn": "snn", "pole": "pole", "depth": "depth", "headmotion": "depth",
                 "control": "control", "all": "control"}
-
-
-def open_replay(path: str | os.PathLike) -> h5py.File:
-    """Open a ``<name>.replay.h5`` for reading, or say in one line why it is not one."""
-    path = Path(path)
-    if not path.is_file():
-        raise EventkitError(f"{path}: no such replay file; make one with `eventkit replay`")
-    h5 = h5in.open_h5(path)  # refuses links and storage outside the file
-    if "stage" not in h5.attrs or "sensor_width" not in h5.attrs:
-        h5.close()
-        raise EventkitError(f"{path}: not an eventkit replay (no 'stage' attribute); make one "
-                            "with `eventkit replay RECORDING --stage control`")
-    return h5
 
 
 def runs_headmotion(stage: str) -> bool:

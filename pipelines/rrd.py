@@ -7,11 +7,12 @@ potential map, and as series the pole's width, column, depth and the steering co
 against the ground truth where the recording has it; in 3D the snake's body, the head's
 trajectory and the pole. :func:`view` opens the file in the rerun viewer. See docs/rerun.md.
 
-The module is split as rerun's own examples are: reading (plain arrays: ``read_*``,
-:func:`iter_slots`, :class:`SpikeStream`), computing (images and line segments: pure
-functions) and logging (``log_*``, given a :class:`rerun.RecordingStream`); :func:`write_rrd`
-wires them. Every entity path is in :data:`ENTITY`, the timeline's name in
-:data:`TIMELINE`; time is set only through ``rec.set_time`` and ``rr.TimeColumn``.
+The code is split as rerun's own examples are: reading (plain arrays: ``read_*``,
+:func:`iter_slots`, :class:`SpikeStream`; :mod:`pipelines.rrd_read`), computing (images and
+line segments: pure functions; :mod:`pipelines.rrd_images`) and logging (``log_*``, given a
+:class:`rerun.RecordingStream`; here); :func:`write_rrd` wires them, and this module
+re-exports the other two's names. Every entity path is in :data:`ENTITY`, the timeline's
+name in :data:`TIMELINE`; time is set only through ``rec.set_time`` and ``rr.TimeColumn``.
 
 Examples
 --------
@@ -24,29 +25,39 @@ Examples
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import shutil
 import subprocess
 import sys
 import warnings
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
-import hdf5plugin  # noqa: F401  (registers the Blosc filter for reading)
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from eventkit.config import from_jsonable
-from eventkit.errors import CorruptFileError, EventkitError, OutputExistsError
-from eventkit.events import EVENT_DTYPE
+from eventkit.errors import EventkitError, OutputExistsError
 from eventkit.h5out import written_atomically
-from eventkit.importers import detect_format
-from eventkit.recording import Recording, is_recording
-from eventkit.snn import HoughSNN, SNNConfig
+from eventkit.snn import HoughSNN
+from pipelines.rrd_images import (
+    OFF_RGB,
+    ON_RGB,
+    _clip,
+    clip_lines,
+    event_image,
+    pole_lines,
+    potential_image,
+    slot_lines,
+)
+from pipelines.rrd_read import (
+    ReplayTables,
+    SpikeStream,
+    WorldTables,
+    iter_slots,
+    read_replay,
+    read_world,
+)
 
 __all__ = [
     "ENTITY", "TIMELINE", "Entities", "ReplayTables", "WorldTables", "read_replay",
@@ -112,8 +123,6 @@ TIMELINE = "sim_time"
 """The timeline: seconds since the recording's start (``t / 1e6``; for an imported file,
 since its first event), as a rerun duration."""
 
-_ON_RGB = (0, 220, 0)
-_OFF_RGB = (230, 40, 40)
 _LINE_RGBA = {1: (140, 255, 140, 150), -1: (255, 140, 140, 150)}
 _POLE_RGB = (255, 215, 0)
 _DETECTED_RGB = (255, 150, 0)
@@ -124,373 +133,6 @@ _BODY_RGB = (80, 160, 255)
 _HEAD_RGB = (255, 80, 80)
 _MODULE_RADIUS_M = 0.025
 """Module capsule radius (docs/simulator.md), for the body's points."""
-
-
-# --- reading: plain arrays -----------------------------------------------------------------
-
-@dataclass(frozen=True)
-class ReplayTables:
-    """What :func:`read_replay` reads from a ``.replay.h5``: small groups whole, config.
-
-    Attributes
-    ----------
-    width, height : int
-        Sensor size, px.
-    line_group : str or None
-        ``snn`` or ``framehough`` (the detector's spikes, streamed by :class:`SpikeStream`),
-        None when the replay has neither.
-    pole, depth, control : structured ndarray or None
-        The rows of ``/pole``, ``/depth``, ``/control``; None where the group is missing.
-    pole_row : float
-        Reference row of the pole's column ``l``, px (``pole.row`` of the replay's config).
-    slot_ms : float
-        The pole detector's time slot, ms.
-    snn : SNNConfig
-        The network's configuration the replay ran with.
-    """
-
-    path: Path
-    width: int
-    height: int
-    line_group: str | None
-    pole: np.ndarray | None
-    depth: np.ndarray | None
-    control: np.ndarray | None
-    pole_row: float
-    slot_ms: float
-    snn: SNNConfig
-
-
-@dataclass(frozen=True)
-class WorldTables:
-    """What :func:`read_world` reads from the recording besides the events.
-
-    Every field is None for a file without it (an imported real recording has none).
-    ``truth`` holds ``/ground_truth`` (``t``, ``camera_pos`` [N,3], ``body_pos`` [N,16,3],
-    ``pole_width_px``, ``pole_offset_px``, ``pole_depth``); ``scene`` the ``/scene`` JSON;
-    ``online_control`` the columns ``t``, ``command`` of ``/online/control``.
-    """
-
-    truth: dict[str, np.ndarray] | None = None
-    scene: dict | None = None
-    online_control: dict[str, np.ndarray] | None = None
-
-
-def _group_rows(h5: h5py.File, group: str) -> np.ndarray | None:
-    """A replay group's datasets as one structured array (None if the group is missing)."""
-    if group not in h5 or not isinstance(h5[group], h5py.Group):
-        return None
-    ds = {k: v for k, v in h5[group].items() if isinstance(v, h5py.Dataset) and v.ndim == 1}
-    if "t" not in ds:
-        return None
-    n = min(v.shape[0] for v in ds.values())
-    rows = np.empty(n, dtype=[(k, v.dtype) for k, v in ds.items()])
-    for k, v in ds.items():
-        rows[k] = v[:n]
-    return rows
-
-
-def read_replay(replay_path: str | os.PathLike) -> ReplayTables:
-    """Read a replay's small groups and configuration (``/snn`` is streamed, not read here).
-
-    Raises
-    ------
-    EventkitError
-        The file is missing, not HDF5, or not a replay (no ``sensor_width`` attribute).
-    """
-    from pipelines.replay import open_replay
-
-    path = Path(replay_path)
-    with open_replay(path) as h5:
-        attrs = h5.attrs
-        width, height = int(attrs["sensor_width"]), int(attrs["sensor_height"])
-        try:
-            stored = json.loads(attrs.get("config", "{}"))
-        except (TypeError, ValueError) as e:
-            raise CorruptFileError(f"{path}: attribute config is not JSON ({e})") from e
-        pole_cfg = stored.get("pole", {}) if isinstance(stored.get("pole"), dict) else {}
-        line_group = next((g for g in ("snn", "framehough") if f"{g}/t" in h5), None)
-        return ReplayTables(
-            path=path, width=width, height=height, line_group=line_group,
-            pole=_group_rows(h5, "pole"), depth=_group_rows(h5, "depth"),
-            control=_group_rows(h5, "control"),
-            pole_row=float(pole_cfg.get("row", height / 2)),
-            slot_ms=float(pole_cfg.get("slot_ms", 50.0)),
-            snn=from_jsonable({"snn": SNNConfig()}, stored)["snn"],
-        )
-
-
-_TRUTH_FIELDS = ("t", "camera_pos", "body_pos", "pole_width_px", "pole_offset_px",
-                 "pole_depth")
-
-
-def read_world(recording_path: str | os.PathLike) -> WorldTables:
-    """Ground truth, scene and online decisions of an eventkit recording (plain arrays).
-
-    A file that is not an eventkit recording (an importable format), or a recording without
-    these groups, gives None fields.
-    """
-    if not is_recording(recording_path):
-        return WorldTables()
-    with Recording(recording_path) as rec:
-        h5 = rec.h5
-        truth = None
-        if "ground_truth/t" in h5:
-            g = h5["ground_truth"]
-            truth = {k: g[k][()] for k in _TRUTH_FIELDS if k in g}
-        scene = None
-        if "scene" in h5 and "scene" in h5["scene"].attrs:
-            try:
-                scene = json.loads(h5["scene"].attrs["scene"])
-            except (TypeError, ValueError):
-                scene = None
-        online = None
-        if "online/control/t" in h5 and "online/control/command" in h5:
-            online = {k: h5[f"online/control/{k}"][()] for k in ("t", "command")}
-        return WorldTables(truth=truth, scene=scene, online_control=online)
-
-
-def iter_slots(recording_path: str | os.PathLike, slot_us: int, *,
-               max_slots: int | None = None, width: int | None = None,
-               height: int | None = None) -> Iterator[tuple[int, int, np.ndarray]]:
-    """Yield ``(t0, t1, events)`` for consecutive slots ``[t0, t1)`` from time 0 (µs).
-
-    An eventkit recording is read through :meth:`Recording.iter_time_windows`, up to its last
-    event; any other importable file through its importer (:class:`pipelines.replay.
-    EventInput`), re-cut into slots, with times relative to its first event as ``eventkit
-    convert`` stores them. Memory holds one slot (or one importer chunk). ``width``,
-    ``height``: the sensor size the caller expects (an :class:`EventkitError` if the file's
-    differs).
-    """
-    from pipelines.replay import EventInput  # replay imports tqdm etc.; keep this module light
-
-    if slot_us < 1:
-        raise EventkitError(f"slot of {slot_us} us: must be at least 1 us")
-
-    def check(w: int, h: int) -> None:
-        if (width is not None and w != width) or (height is not None and h != height):
-            raise EventkitError(
-                f"{recording_path}: sensor {w}x{h} px, but the replay is of a "
-                f"{width}x{height} sensor; give the recording the replay was made from")
-
-    if detect_format(recording_path) == "eventkit":
-        with Recording(recording_path) as rec:
-            check(rec.width, rec.height)
-            t_stop = (rec.t_end or 0) + 1
-            if max_slots is not None:
-                t_stop = min(t_stop, max_slots * slot_us)
-            for t0, events in rec.iter_time_windows(slot_us, t1=t_stop):
-                yield t0, t0 + slot_us, events
-        return
-    source = EventInput(recording_path, width=width, height=height)
-    try:
-        check(source.width, source.height)
-        yield from _reslot(source.windows(slot_us), slot_us, max_slots)
-    finally:
-        source.close()
-
-
-def _reslot(chunks, slot_us: int, max_slots: int | None):
-    """Cut ``(events, complete_until)`` chunks into regular slots."""
-    pending: list[np.ndarray] = []
-    k = 0
-    for events, until in chunks:
-        pending.append(events)
-        buf = np.concatenate(pending) if len(pending) > 1 else pending[0]
-        while (k + 1) * slot_us <= until:
-            t1 = (k + 1) * slot_us
-            cut = int(np.searchsorted(buf["t"], t1, side="left"))
-            yield k * slot_us, t1, buf[:cut]
-            buf, k = buf[cut:], k + 1
-            if max_slots is not None and k >= max_slots:
-                return
-        pending = [buf]
-    buf = np.concatenate(pending) if pending else np.empty(0, EVENT_DTYPE)
-    while len(buf) and (max_slots is None or k < max_slots):
-        t1 = (k + 1) * slot_us
-        cut = int(np.searchsorted(buf["t"], t1, side="left"))
-        yield k * slot_us, t1, buf[:cut]
-        buf, k = buf[cut:], k + 1
-
-
-class SpikeStream:
-    """Read a replay's ``/snn`` (or ``/framehough``) rows slot by slot, in order.
-
-    Memory holds one HDF5 block (``block`` rows) plus the rows of one slot.
-    """
-
-    def __init__(self, replay_path: str | os.PathLike, group: str, *, block: int = 1 << 16):
-        self._h5 = h5py.File(replay_path, "r")
-        g = self._h5[group]
-        self._ds = {k: g[k] for k in ("t", "theta", "rho", "polarity")}
-        self._n = min(ds.shape[0] for ds in self._ds.values())
-        self._dtype = [(k, ds.dtype) for k, ds in self._ds.items()]
-        self._pos = 0
-        self._block = block
-        self._buf = np.empty(0, self._dtype)
-
-    def until(self, t_end: int) -> np.ndarray:
-        """The next rows with ``t < t_end`` (µs)."""
-        while self._pos < self._n and (not len(self._buf) or self._buf["t"][-1] < t_end):
-            stop = min(self._pos + self._block, self._n)
-            more = np.empty(stop - self._pos, self._dtype)
-            for k, ds in self._ds.items():
-                more[k] = ds[self._pos:stop]
-            self._buf = np.concatenate([self._buf, more])
-            self._pos = stop
-        cut = int(np.searchsorted(self._buf["t"], t_end, side="left"))
-        out, self._buf = self._buf[:cut], self._buf[cut:]
-        return out
-
-    def close(self) -> None:
-        self._h5.close()
-
-
-# --- computing: images and geometry --------------------------------------------------------
-
-def event_image(events: np.ndarray, width: int, height: int) -> np.ndarray:
-    """The events of a slot as an RGB image: ON green, OFF red, black where none.
-
-    Parameters
-    ----------
-    events : (N,) structured ndarray of :data:`~eventkit.events.EVENT_DTYPE`
-    width, height : int
-        Sensor size, px.
-
-    Returns
-    -------
-    (height, width, 3) uint8 ndarray
-        A pixel with more ON than OFF events is ON-coloured, one with more OFF (or as many)
-        OFF-coloured.
-
-    Examples
-    --------
-    >>> from eventkit.events import make_events
-    >>> img = event_image(make_events([0, 1], [3, 5], [2, 2], [1, 0]), 8, 4)
-    >>> img[2, 3].tolist(), img[2, 5].tolist(), img[0, 0].tolist()
-    ([0, 220, 0], [230, 40, 40], [0, 0, 0])
-    """
-    idx = events["y"].astype(np.int64) * width + events["x"].astype(np.int64)
-    on = events["p"] != 0
-    n_on = np.bincount(idx[on], minlength=width * height)
-    n_off = np.bincount(idx[~on], minlength=width * height)
-    img = np.zeros((width * height, 3), np.uint8)
-    img[n_on > n_off] = _ON_RGB
-    img[(n_off >= n_on) & (n_off > 0)] = _OFF_RGB
-    return img.reshape(height, width, 3)
-
-
-def clip_lines(theta_deg, rho, width: int, height: int) -> np.ndarray:
-    """Segments of the Hough lines ``x sinθ + y cosθ = ρ`` inside the image, rerun coordinates.
-
-    Parameters
-    ----------
-    theta_deg, rho : (K,) array_like
-        Angles (deg) and distances (px) in the SNN's convention: ``x``, ``y`` pixel indices,
-        origin at the top-left pixel's centre.
-    width, height : int
-        Image size, px.
-
-    Returns
-    -------
-    (M, 2, 2) float64 ndarray
-        The two end points ``(x, y)`` of each line that crosses the image, clipped to its
-        border, in rerun's image coordinates (pixel ``i`` spans ``[i, i + 1]``, so 0.5 is
-        added). Lines that miss the image are left out (``M <= K``).
-    """
-    return _clip(theta_deg, rho, width, height)[0]
-
-
-def _clip(theta_deg, rho, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`clip_lines` and the mask of the lines kept."""
-    th = np.deg2rad(np.asarray(theta_deg, np.float64))
-    rho = np.asarray(rho, np.float64)
-    s, c = np.sin(th), np.cos(th)
-    p0 = np.stack([rho * s, rho * c], axis=-1)  # foot of the perpendicular from the origin
-    d = np.stack([c, -s], axis=-1)  # direction along the line
-    lo = np.full(th.shape, -np.inf)
-    hi = np.full(th.shape, np.inf)
-    ok = np.ones(th.shape, bool)
-    for axis, size in ((0, width), (1, height)):
-        a, b = -0.5, size - 0.5
-        da, pa = d[:, axis], p0[:, axis]
-        flat = np.abs(da) < 1e-12
-        ok &= ~flat | ((pa >= a) & (pa <= b))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t1 = np.where(flat, -np.inf, (a - pa) / da)
-            t2 = np.where(flat, np.inf, (b - pa) / da)
-        lo = np.maximum(lo, np.minimum(t1, t2))
-        hi = np.minimum(hi, np.maximum(t1, t2))
-    ok &= hi > lo
-    ends = np.stack([p0 + lo[:, None] * d, p0 + hi[:, None] * d], axis=1)[ok]
-    return ends + 0.5, ok
-
-
-def slot_lines(spikes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distinct lines of a slot's spikes.
-
-    Returns
-    -------
-    lines : (K, 3) int64 ndarray
-        ``(theta, rho, polarity)``, sorted.
-    counts : (K,) int64 ndarray
-        Spikes of each line in the slot.
-    """
-    if not len(spikes):
-        return np.empty((0, 3), np.int64), np.empty(0, np.int64)
-    keys = np.stack([spikes["theta"], spikes["rho"], spikes["polarity"]], axis=1)
-    lines, counts = np.unique(keys.astype(np.int64), axis=0, return_counts=True)
-    return lines, counts
-
-
-def pole_lines(theta_deg: float, width_px: float, offset_px: float, row: float,
-               width: int, height: int) -> np.ndarray:
-    """The pole's two edges and centre line as image segments (see :func:`clip_lines`).
-
-    The centre line passes through ``(offset_px, row)`` at angle ``theta_deg``
-    (``ρ = l sinθ + row cosθ``); the edges lie ``width_px / 2`` either side of it.
-
-    Returns
-    -------
-    (M, 2, 2) float64 ndarray
-        Left edge, right edge, centre (those that cross the image; none when the
-        detection's column is undefined).
-    """
-    if not (np.isfinite(theta_deg) and np.isfinite(width_px) and np.isfinite(offset_px)):
-        return np.empty((0, 2, 2))
-    th = np.deg2rad(theta_deg)
-    rho_c = offset_px * np.sin(th) + row * np.cos(th)
-    half = width_px / 2
-    return clip_lines([theta_deg] * 3, [rho_c - half, rho_c + half, rho_c], width, height)
-
-
-def potential_image(v: np.ndarray, threshold: float) -> np.ndarray:
-    """The network's potentials as RGB: positive (ON) green, negative (OFF) red.
-
-    Parameters
-    ----------
-    v : (180, 180) float ndarray
-        :meth:`HoughSNN.potentials`: rows θ 0–179, columns ρ−1, paper units.
-    threshold : float
-        Firing threshold; ``|v| = threshold`` is full brightness (square-root scale, so
-        that weak potentials show).
-
-    Returns
-    -------
-    (180, 180, 3) uint8 ndarray
-
-    Examples
-    --------
-    >>> v = np.zeros((180, 180)); v[0, 0], v[0, 1] = 40.0, -10.0
-    >>> potential_image(v, 40.0)[0, :2].tolist()
-    [[0, 255, 0], [127, 0, 0]]
-    """
-    a = np.sqrt(np.clip(np.abs(v) / threshold, 0.0, 1.0))
-    level = (a * 255).astype(np.uint8)
-    img = np.zeros((*v.shape, 3), np.uint8)
-    img[..., 1] = np.where(v > 0, level, 0)
-    img[..., 0] = np.where(v < 0, level, 0)
-    return img
 
 
 def _finite(t_us: np.ndarray, values: np.ndarray, t_limit: int | None):
@@ -649,8 +291,8 @@ def log_slot(rec: rr.RecordingStream, t_us: int, *, image: np.ndarray,
         rec.log(ENTITY.snn_potential, rr.Image(potential))
     if spikes_rc is not None:
         if len(spikes_rc):
-            colors = np.where(spikes_polarity[:, None] > 0, np.array(_ON_RGB)[None],
-                              np.array(_OFF_RGB)[None]).astype(np.uint8)
+            colors = np.where(spikes_polarity[:, None] > 0, np.array(ON_RGB)[None],
+                              np.array(OFF_RGB)[None]).astype(np.uint8)
             rec.log(ENTITY.snn_spikes, rr.Points2D(spikes_rc + 0.5, colors=colors, radii=1.5,
                                                    draw_order=20.0))
         else:

@@ -20,7 +20,7 @@ import numpy as np
 
 from eventkit.errors import OutputBusyError
 from eventkit.h5out import written_atomically
-from eventkit.headmotion import analyse_head_motion, fit_camera_offset_model
+from eventkit.headmotion import analyse_head_motion, fit_camera_offset_model, lateral_line
 from recorders.headangle import HeadAngle
 from recorders.physics import SimConfig, SnakeSim
 
@@ -33,21 +33,9 @@ def cache_dir() -> Path:
     return Path(os.environ.get(CACHE_ENV, Path.home() / ".cache" / "eventkit"))
 
 
-def lateral_offsets(t_us: np.ndarray, camera_xy: np.ndarray) -> np.ndarray:
-    """Signed distance of the camera from its mean straight path, m (+ = right of heading).
-
-    The mean path is the least-squares line through the positions, oriented along the
-    direction of travel.
-    """
-    xy = camera_xy - camera_xy.mean(axis=0)
-    direction = camera_xy[-1] - camera_xy[0]
-    direction /= np.linalg.norm(direction)
-    right = np.array([direction[1], -direction[0]])
-    lateral = xy @ right
-    # remove the part explained by a straight line in time (a slightly oblique path)
-    tt = (t_us - t_us.mean()) * 1e-6
-    slope = np.dot(tt, lateral) / np.dot(tt, tt)
-    return lateral - slope * tt
+lateral_offsets = lateral_line
+"""Signed distance of the camera from its mean straight path, m (+ = right of heading):
+:func:`eventkit.headmotion.lateral_line`, under the name this module gave it."""
 
 
 def _key(config: SimConfig, duration_s: float, settle_s: float) -> str:
@@ -73,7 +61,7 @@ def run_calibration(config: SimConfig, *, duration_s: float = 40.0,
             xy.append(tick.camera_pos[:2])
             angle.append(theta)
     t = np.asarray(ts, np.int64)
-    lateral = lateral_offsets(t, np.asarray(xy))
+    lateral = lateral_line(t, np.asarray(xy))
     motion = analyse_head_motion(t, lateral)
     angle = np.asarray(angle)
     plain = fit_camera_offset_model(angle, lateral)

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 CORE = ["eventkit", "eventkit.cli", "eventkit.perception", "eventkit.recording",
         "eventkit.importers", "eventkit.convert", "eventkit.info", "eventkit.benchmarks",
-        "eventkit.framehough", "eventkit.headmotion", "eventkit.export"]
+        "eventkit.framehough", "eventkit.headmotion", "eventkit.export", "eventkit.replayfile",
+        "eventkit.scene", "eventkit.synthetic"]
 READERS = ["pipelines.replay", "pipelines.metrics", "pipelines.figures", "pipelines.rrd",
-           "pipelines.batch", "pipelines.headmotion", "pipelines.pole_metrics"]
+           "pipelines.batch", "pipelines.headmotion", "pipelines.pole_metrics",
+           "pipelines.pole_comparison"]
 
 
 def _loaded_after_importing(modules: list[str]) -> list[str]:
@@ -36,3 +40,65 @@ def test_replay_metrics_and_figures_never_load_the_simulator():
     loaded = _loaded_after_importing(READERS)
     assert "mujoco" not in loaded
     assert not [m for m in loaded if m.split(".")[0] == "recorders"]
+
+
+# --- the same rules, read from the source: every import statement, function-local ones too
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CLI_MAY_IMPORT = {"eventkit/cli.py"}
+"""The one module of the core that imports the packages above it (docs/design.md)."""
+
+PIPELINES_MAY_RECORD = {"pipelines/demo.py", "pipelines/bench.py"}
+"""The pipelines that make data with the simulator (the demo, the replay benchmark)."""
+
+
+def _imported_packages(path: Path) -> set[str]:
+    """Top-level packages that ``path`` imports anywhere: ``import x``, ``from x import y``
+    and ``importlib.import_module("x...")`` / ``__import__("x...")`` with a literal name."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.add(node.module.split(".")[0])
+        elif (isinstance(node, ast.Call) and node.args
+              and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)
+              and ((isinstance(node.func, ast.Attribute) and node.func.attr == "import_module")
+                   or (isinstance(node.func, ast.Name) and node.func.id == "__import__"))):
+            found.add(node.args[0].value.split(".")[0])
+    return found
+
+
+def _sources(package: str) -> list[Path]:
+    return sorted((ROOT / package).rglob("*.py"))
+
+
+def _offenders(package: str, forbidden: set[str], allowed: set[str]) -> dict[str, set[str]]:
+    out = {}
+    for path in _sources(package):
+        name = path.relative_to(ROOT).as_posix()
+        bad = _imported_packages(path) & forbidden
+        if bad and name not in allowed:
+            out[name] = bad
+    return out
+
+
+def test_the_checker_sees_function_local_imports(tmp_path):
+    src = tmp_path / "m.py"
+    src.write_text("import os\n\ndef f():\n    from recorders import dvs\n"
+                   "    import pipelines.bench\n    importlib.import_module('datasets.suites')\n")
+    assert _imported_packages(src) == {"os", "recorders", "pipelines", "datasets"}
+
+
+def test_no_core_module_but_the_cli_imports_the_packages_above_it():
+    assert _sources("eventkit")
+    assert _offenders("eventkit", {"recorders", "pipelines", "datasets"}, CLI_MAY_IMPORT) == {}
+
+
+def test_only_the_demo_and_the_replay_benchmark_import_the_simulator():
+    assert _offenders("pipelines", {"recorders", "mujoco"}, PIPELINES_MAY_RECORD) == {}
+
+
+def test_the_simulator_never_imports_the_pipelines():
+    assert _offenders("recorders", {"pipelines", "datasets"}, set()) == {}

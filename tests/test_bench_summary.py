@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-from eventkit.benchmarks import summary_markdown
+import pytest
+
+from eventkit.benchmarks import GROUPS, machine, run_benchmarks, summary_markdown
+from eventkit.cli import BENCH_RUNNERS
+from eventkit.errors import EventkitError
 
 
 def test_summary_has_one_line_per_benchmark_and_the_machine():
@@ -47,3 +51,12 @@ def test_cpu_steal_share_between_two_samples():
     assert _steal_percent(None, (40, 1600)) is None  # no /proc/stat
     steal, total = _cpu_times()
     assert 0 <= steal <= total
+
+
+def test_the_core_runs_its_own_groups_and_the_cli_hands_it_the_others():
+    with pytest.raises(EventkitError, match="bench dvs: not a benchmark of the core"):
+        run_benchmarks("dvs", progress=False)
+    assert set(BENCH_RUNNERS) | {"io", "snn"} == set(GROUPS)
+    rows = run_benchmarks("replay", n_events=5, progress=False,
+                          runners={"replay": lambda n: [{"benchmark": "replay", "n": n}]})
+    assert rows == [{"benchmark": "replay", "n": 5, "machine": machine()}]

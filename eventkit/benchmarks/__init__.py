@@ -1,7 +1,19 @@
-"""Benchmarks run by ``eventkit bench``: each module has ``run(...) -> list[dict]`` of rows."""
+"""Benchmarks of the core run by ``eventkit bench``: each module has ``run(...) -> list[dict]``.
+
+Only what measures the core lives here: file I/O (:mod:`eventkit.benchmarks.io`) and the
+Hough network (:mod:`eventkit.benchmarks.snn`). The other groups measure the simulator and
+the batch pipelines, and live there: ``dvs`` is :func:`recorders.dvs.bench`, ``record``
+:func:`recorders.bench.run`, ``replay`` :func:`pipelines.bench.run`; the command line
+(:mod:`eventkit.cli`) hands them to :func:`run_benchmarks` as ``runners``, so that the core
+never imports the packages above it. :func:`summary_markdown` formats the rows of every
+group.
+"""
 from __future__ import annotations
 
 import platform
+from collections.abc import Callable, Mapping
+
+from eventkit.errors import EventkitError
 
 
 def machine() -> str:
@@ -21,45 +33,54 @@ def machine() -> str:
 GROUPS = ("io", "snn", "dvs", "record", "replay")
 """The benchmark groups, in the order ``all`` runs them."""
 
-
-def _run_group(name: str, n_events: int | None) -> list[dict]:
-    if name == "io":
-        from eventkit.benchmarks import io
-
-        return io.run(n_events or 10_000_000)
-    if name == "snn":
-        from eventkit.benchmarks import snn
-
-        return snn.run(n_events or 2_000_000)
-    if name == "dvs":
-        from recorders import dvs  # no MuJoCo: the emulator works on any frames
-
-        return dvs.bench()
-    if name == "record":
-        from recorders import bench as record_bench  # MuJoCo: imported only when asked
-
-        return record_bench.run()
-    from pipelines import bench as replay_bench
-
-    return replay_bench.run()
+Runner = Callable[[int | None], list[dict]]
+"""A benchmark group: ``runner(n_events) -> rows`` (``n_events``: ``--events``, or None)."""
 
 
-def run_benchmarks(which: str, *, n_events: int | None = None,
-                   progress: bool | None = None) -> list[dict]:
+def _io(n_events: int | None) -> list[dict]:
+    from eventkit.benchmarks import io
+
+    return io.run(n_events or 10_000_000)
+
+
+def _snn(n_events: int | None) -> list[dict]:
+    from eventkit.benchmarks import snn
+
+    return snn.run(n_events or 2_000_000)
+
+
+CORE_RUNNERS: dict[str, Runner] = {"io": _io, "snn": _snn}
+"""The groups that measure the core."""
+
+
+def run_benchmarks(which: str, *, n_events: int | None = None, progress: bool | None = None,
+                   runners: Mapping[str, Runner] | None = None) -> list[dict]:
     """Run the named benchmark group (or ``"all"``) and return their rows.
 
     ``progress``: a bar over the groups on stderr (default: when stderr is a terminal);
-    ``all`` takes about 6 minutes on a 2-core machine.
+    ``all`` takes about 6 minutes on a 2-core machine. ``runners``: the groups beyond
+    :data:`CORE_RUNNERS` (``dvs``, ``record``, ``replay``; ``eventkit bench`` passes them).
+
+    Raises
+    ------
+    EventkitError
+        A group that is neither a core group nor among ``runners``.
     """
     from tqdm import tqdm
 
+    runners = CORE_RUNNERS | dict(runners or {})
     names = GROUPS if which == "all" else (which,)
+    unknown = [name for name in names if name not in runners]
+    if unknown:
+        raise EventkitError(f"bench {unknown[0]}: not a benchmark of the core (those are "
+                            f"{', '.join(CORE_RUNNERS)}); run it with `eventkit bench "
+                            f"{unknown[0]}`")
     rows: list[dict] = []
     with tqdm(names, desc="bench", unit="group", disable=None if progress is None
               else not progress) as bar:
         for name in bar:
             bar.set_postfix_str(name)
-            rows += _run_group(name, n_events)
+            rows += runners[name](n_events)
     for row in rows:
         row["machine"] = machine()
     return rows
