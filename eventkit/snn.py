@@ -12,8 +12,9 @@ chaotic: potentials are integers, in units of ``1/scale`` of the paper's unit, w
 is the smallest integer that makes the input, the leak per microsecond and the threshold
 integers (10,000 for the paper's values: input 10,000, leak 3 per µs, threshold 400,000).
 
-Two implementations compute the same spikes: :class:`HoughSNN` (a numba kernel behind the
-stage protocol) and :func:`reference_hough` (plain Python, the oracle for the tests).
+Two implementations compute the same spikes: :class:`HoughSNN` (the numba kernel of
+:mod:`eventkit._snn_kernel` behind the stage protocol) and :func:`reference_hough` (plain
+Python, the oracle for the tests).
 
 Examples
 --------
@@ -26,44 +27,32 @@ Examples
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from fractions import Fraction
 
-import numba
 import numpy as np
 
+from eventkit._snn_kernel import (  # noqa: F401  (the kernel's names, used and tested here)
+    _BLOCK,
+    _COS,
+    _COS_K,
+    _DUMMY,
+    _MAX_UNITS,
+    _REBASE,
+    _SIN,
+    _SIN_K,
+    N_RHO,
+    N_THETA,
+    _hough_kernel,
+    _index_table,
+    _theta_ranges,
+)
 from eventkit.errors import ConfigError, EventkitError, OutOfBoundsError
 from eventkit.events import EVENT_DTYPE, SPIKE_DTYPE, check_bounds, check_monotonic
 
 __all__ = ["N_THETA", "N_RHO", "SNNConfig", "SNNState", "HoughSNN", "reference_hough"]
 
-N_THETA = 180
-"""Number of angles: ``theta = 0..179`` degrees, 1 degree apart (paper, Sect. 4.1)."""
-
-N_RHO = 180
-"""Number of distances: ``rho = 1..180`` px, about 128 * sqrt(2) (paper, Sect. 4.1)."""
-
-_SIN = np.sin(np.deg2rad(np.arange(N_THETA, dtype=np.float64)))
-_COS = np.cos(np.deg2rad(np.arange(N_THETA, dtype=np.float64)))
-
-# The kernel runs its per-angle loops in blocks of _BLOCK angles (the vector loops then need
-# no scalar tail); the tables are padded with angles whose rho is never valid.
-_BLOCK = 8
-_SIN_K = np.concatenate([_SIN, np.full(2 * _BLOCK, -1000.0)])
-_COS_K = np.concatenate([_COS, np.full(2 * _BLOCK, -1000.0)])
-for _a in (_SIN, _COS, _SIN_K, _COS_K):
-    _a.flags.writeable = False
-
-# Index of the dummy cell, after the 180 x 180 neurons, that absorbs the angles of an event
-# whose rho is outside 1..180 (it always stays 0).
-_DUMMY = N_THETA * N_RHO
-
-# Potentials are int32. Threshold + input must fit in 2**29 units, and the leak term of the
-# encoding (leak * (t - t_base)) is kept below 2**30 by moving t_base forward (exactly).
-_MAX_UNITS = 2**29
-_REBASE = 2**30
 
 
 def _exact(value: float) -> Fraction:
@@ -181,212 +170,6 @@ class SNNState:
     n_events: int = 0
 
 
-@numba.njit(cache=True, nogil=True)
-def _rebase(w, leak_units, dt):
-    """Move the encoding's time origin forward by ``dt`` µs (exact)."""
-    if dt >= 2**31:
-        w[:] = 0  # leak_units >= 1, so every |v| has decayed to 0
-        return
-    d = leak_units * dt
-    for q in range(w.shape[0]):
-        wv = np.int64(w[q])
-        if wv > 0:
-            m = wv - d
-            w[q] = m if m > 0 else 0
-        elif wv < 0:
-            m = -wv - d
-            w[q] = -m if m > 0 else 0
-
-
-@numba.njit(cache=True, nogil=True)
-def _theta_range_kernel(width, height, sin_t, cos_t):
-    """First and one-past-last angle with a valid rho, for every pixel (row-major)."""
-    lo = np.zeros(width * height, np.uint8)
-    hi = np.zeros(width * height, np.uint8)
-    for yy in range(height):
-        for xx in range(width):
-            xf = np.float64(xx)
-            yf = np.float64(yy)
-            first = -1
-            last = -1
-            for j in range(N_THETA):
-                u = xf * sin_t[j] + yf * cos_t[j] + 0.5
-                if u >= 1.0 and u < N_RHO + 1.0:
-                    if first < 0:
-                        first = j
-                    last = j
-            if first >= 0:
-                lo[yy * width + xx] = first
-                hi[yy * width + xx] = last + 1
-    return lo, hi
-
-
-@functools.lru_cache(maxsize=8)
-def _theta_ranges(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per-pixel angle ranges for a sensor (a constant of the sensor size, not state)."""
-    lo, hi = _theta_range_kernel(width, height, _SIN, _COS)
-    lo.flags.writeable = False
-    hi.flags.writeable = False
-    return lo, hi
-
-
-# A per-pixel table of neuron indices saves the index arithmetic (a quarter of the kernel's
-# time) but costs 2 bytes per pixel and angle; sensors whose table would exceed this compute
-# the indices per event instead.
-_TABLE_MAX_BYTES = 64 * 2**20
-
-
-@numba.njit(cache=True, nogil=True)
-def _index_table_kernel(width, height, sin_t, cos_t):
-    """Flat neuron index of every padded angle of every pixel (the dummy where rho is invalid).
-
-    Row ``y * width + x``, column ``j``: the same expression as the kernel's step (1).
-    """
-    nbuf = sin_t.shape[0]
-    table = np.full((width * height, nbuf), _DUMMY, np.uint16)
-    for yy in range(height):
-        for xx in range(width):
-            xf = np.float64(xx)
-            yf = np.float64(yy)
-            for j in range(nbuf):
-                u = xf * sin_t[j] + yf * cos_t[j] + 0.5
-                if u >= 1.0 and u < N_RHO + 1.0:
-                    table[yy * width + xx, j] = j * N_RHO + np.int32(u) - 1
-    return table
-
-
-@functools.lru_cache(maxsize=2)
-def _index_table(width: int, height: int) -> np.ndarray:
-    """:func:`_index_table_kernel` for a sensor, or an empty table where it is too large."""
-    if width * height * _SIN_K.size * 2 > _TABLE_MAX_BYTES:
-        return np.empty((0, 0), np.uint16)
-    table = _index_table_kernel(width, height, _SIN_K, _COS_K)
-    table.flags.writeable = False
-    return table
-
-
-@numba.njit(cache=True, nogil=True)
-def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, table, width,
-                  sin_t, cos_t, t_base, max_dt, input_units, leak_units, threshold_units,
-                  inhibition, refractory_us, out_t, out_theta, out_rho, out_pol):
-    """Run events ``start..`` through the network.
-
-    Returns ``(next event, spikes written, t_base)``. Stops early, before an event, when
-    fewer than 180 output slots are left, so that the caller can empty the buffers and call
-    again. ``max_dt`` is the largest ``t - t_base`` (µs) for which ``leak_units * (t -
-    t_base)`` stays below 2**30; beyond it the time origin moves forward.
-
-    Per event: (1) the flat neuron index of every angle in the pixel's range (an invalid
-    rho, or a neuron in its refractory period, goes to the dummy cell, which is reset to 0
-    after each event); (2) gather the potentials; (3) decay, add and test them all,
-    vectorised; (4) if none fired, scatter them back; otherwise write back those before the
-    first firing angle and go on one angle at a time, so that each reset is seen by the
-    angles after it.
-    """
-    n = t.shape[0]
-    cap = out_t.shape[0]
-    nbuf = sin_t.shape[0]
-    use_table = table.shape[0] > 0
-    idx = np.empty(nbuf, np.uint32)
-    wl = np.empty(nbuf, np.int32)
-    nw = np.empty(nbuf, np.int32)
-    zero = np.int32(0)
-    thr = np.int32(threshold_units)
-    s_on = np.int32(input_units)
-    s_off = np.int32(-input_units)
-    k = 0
-    i = start
-    while i < n:
-        if cap - k < N_THETA:
-            break
-        ti = t[i]
-        dt = ti - t_base
-        if dt > max_dt:
-            _rebase(w, leak_units, dt)
-            t_base = ti
-            dt = 0
-        lt = np.int32(leak_units * dt)
-        s = s_on if p[i] != 0 else s_off
-        xi = np.int64(x[i])
-        yi = np.int64(y[i])
-        pix = yi * width + xi
-        lo = np.int64(theta_lo[pix])
-        m = (np.int64(theta_hi[pix]) - lo + (_BLOCK - 1)) // _BLOCK * _BLOCK
-        xf = np.float64(xi)
-        yf = np.float64(yi)
-        # (1) rho = floor(u) is valid iff 1 <= u < 181, and then floor(u) == int(u).
-        if use_table:
-            row = table[pix]
-            for q in range(m):
-                idx[q] = row[lo + q]
-        else:
-            for q in range(m):
-                j = lo + q
-                u = xf * sin_t[j] + yf * cos_t[j] + 0.5
-                ok = (u >= 1.0) & (u < N_RHO + 1.0)
-                r = np.int32(u)
-                idx[q] = j * N_RHO + r - 1 if ok else _DUMMY
-        if use_refr:
-            # A neuron in its refractory period has v = 0 and ignores its input: leaving it
-            # alone is the same, so its input goes to the dummy cell.
-            for q in range(m):
-                if ti < refr[idx[q]]:
-                    idx[q] = _DUMMY
-        # (2) gather
-        for q in range(m):
-            wl[q] = w[idx[q]]
-        # (3) |v| <- max(|v| - leak (t - t_last), 0) with the sign kept; v <- v + s.
-        # The dummy cell is 0 when gathered, so its v is s: it can fire only if the
-        # threshold is one input or less, and (4) then skips it.
-        fire = False
-        for q in range(m):
-            wv = wl[q]
-            a = max(abs(wv) - lt, zero)
-            v = (a if wv > 0 else -a) + s
-            fire |= abs(v) >= thr
-            nw[q] = v + lt if v > 0 else (v - lt if v < 0 else zero)
-        # (4) scatter
-        if not fire:
-            for q in range(m):
-                w[idx[q]] = nw[q]
-        else:
-            q0 = 0
-            while True:
-                wv = wl[q0]
-                a = max(abs(wv) - lt, zero)
-                v = (a if wv > 0 else -a) + s
-                if abs(v) >= thr and idx[q0] != _DUMMY:
-                    break
-                q0 += 1
-                if q0 == m:
-                    break
-            for q in range(q0):
-                w[idx[q]] = nw[q]
-            for q in range(q0, m):
-                f = idx[q]
-                if f == _DUMMY:
-                    continue
-                wv = w[f]
-                a = max(abs(wv) - lt, zero)
-                v = (a if wv > 0 else -a) + s
-                if abs(v) >= thr:
-                    j = lo + q
-                    c = np.int64(f) - j * N_RHO
-                    out_t[k] = ti
-                    out_theta[k] = j
-                    out_rho[k] = c + 1
-                    out_pol[k] = 1 if v > 0 else -1
-                    k += 1
-                    for jj in range(max(j - inhibition, 0), min(j + inhibition, N_THETA - 1) + 1):
-                        for cc in range(max(c - inhibition, 0), min(c + inhibition, N_RHO - 1) + 1):
-                            w[jj * N_RHO + cc] = zero
-                    if use_refr:
-                        refr[f] = ti + refractory_us
-                else:
-                    w[f] = v + lt if v > 0 else (v - lt if v < 0 else zero)
-        w[_DUMMY] = zero
-        i += 1
-    return i, k, t_base
 
 
 def _empty_spikes() -> np.ndarray:

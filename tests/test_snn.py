@@ -439,7 +439,9 @@ def test_index_table_holds_the_neuron_of_every_valid_angle():
 @pytest.mark.parametrize("name", list(CASES))
 def test_kernel_without_the_index_table_matches_the_reference(name, monkeypatch):
     """Large sensors compute the indices per event: same spikes as the reference."""
-    monkeypatch.setattr(snn_mod, "_TABLE_MAX_BYTES", 0)
+    import eventkit._snn_kernel as kernel_mod
+
+    monkeypatch.setattr(kernel_mod, "_TABLE_MAX_BYTES", 0)
     snn_mod._index_table.cache_clear()
     try:
         make, cfg = CASES[name]
