@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eventkit.camera import bearing_rad
-from eventkit.config import check_numbers
+from eventkit.config import check_bools, check_ints, check_numbers
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
 
@@ -125,9 +125,7 @@ class ControlConfig:
         if isinstance(self.fov_deg, bool) or not (isinstance(self.fov_deg, int | float)
                                                   and 0 < self.fov_deg < 180):
             raise ConfigError(f"control.fov_deg={self.fov_deg!r}: must lie in (0, 180) deg")
-        if (isinstance(self.width, bool) or not isinstance(self.width, int | np.integer)
-                or self.width < 2):
-            raise ConfigError(f"control.width={self.width!r}: must be an integer >= 2")
+        check_ints("control", self, ["width"], minimum=2)
         for name in ("model_a", "model_b", "model_c"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v)):
@@ -145,18 +143,12 @@ class ControlConfig:
             raise ConfigError(
                 f"control.default_distance_m={self.default_distance_m!r}: must be >= 0, m")
         check_numbers("control", self, ["settle_s", "model_lag_s"])
-        if (isinstance(self.average_periods, bool)
-                or not isinstance(self.average_periods, int | np.integer)
-                or self.average_periods < 1):
-            raise ConfigError(f"control.average_periods={self.average_periods!r}: must be an "
-                              "integer >= 1")
+        check_ints("control", self, ["average_periods"], minimum=1)
         check_numbers("control", self, ["period_s", "turn_rate_deg_s", "max_turn_s"],
                       strict=True)
         if self.rule not in RULES:
             raise ConfigError(f"control.rule={self.rule!r}: expected one of {RULES}")
-        if not isinstance(self.yaw_compensation, bool):
-            raise ConfigError(f"control.yaw_compensation={self.yaw_compensation!r}: must be "
-                              "true or false")
+        check_bools("control", self, ["yaw_compensation"])
 
 
 def pole_offset_m(offset_px, distance_m, head_angle_rad=0.0, *, fov_deg: float = 65.0,

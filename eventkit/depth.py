@@ -23,7 +23,7 @@ import numpy as np
 
 from eventkit._depth_kernel import fit_kernel
 from eventkit.camera import bearing_rad
-from eventkit.config import check_numbers
+from eventkit.config import check_bools, check_ints, check_numbers
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
 
@@ -105,15 +105,12 @@ class DepthConfig:
                 f"depth.min_span_s={self.min_span_s!r}: must lie in [0, window_s="
                 f"{self.window_s})"
             )
-        if not isinstance(self.off_axis, bool):
-            raise ConfigError(f"depth.off_axis={self.off_axis!r}: must be true or false")
+        check_bools("depth", self, ["off_axis"])
         if isinstance(self.fov_deg, bool) or not (isinstance(self.fov_deg, int | float)
                                                   and 0 < self.fov_deg < 180):
             raise ConfigError(f"depth.fov_deg={self.fov_deg!r}: must lie in (0, 180) deg")
         for name, lo in (("spacing", 1), ("min_points", 3), ("sensor_width", 2)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
-                raise ConfigError(f"depth.{name}={v!r}: must be an integer >= {lo}")
+            check_ints("depth", self, [name], minimum=lo)
 
 
 def paper_distance(t_us, w, t_prev_us, w_prev, speed_m_s):

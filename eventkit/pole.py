@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eventkit.camera import Camera
-from eventkit.config import check_numbers
+from eventkit.config import check_bools, check_ints, check_numbers
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
 from eventkit.lines import LINE_DTYPE, cluster_lines, extract_lines, line_column  # noqa: F401
@@ -158,18 +158,13 @@ class PoleConfig:
     """Robust: report the column at the slot's end (its ``t``) rather than its mid (ours)."""
 
     def __post_init__(self) -> None:
-        for name in ("slot_ms", "max_dtheta_deg", "min_width_px", "row", "max_tilt_deg",
-                     "gate_column_px", "track_preference", "width_noise_px", "width_process",
-                     "single_edge_margin_px", "drift_prior_px_s", "replace_ratio",
-                     "max_accel_px_s2",
-                     "refine_window_px", "refine_inner_frac"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
-                raise ConfigError(f"pole.{name}={value!r}: must be a number")
-        for name in ("drift_correction", "column_at_slot_end", "single_edge", "merge_moving",
-                     "refine_events"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"pole.{name}={getattr(self, name)!r}: must be true or false")
+        check_numbers("pole", self, [
+            "slot_ms", "max_dtheta_deg", "min_width_px", "row", "max_tilt_deg",
+            "gate_column_px", "track_preference", "width_noise_px", "width_process",
+            "single_edge_margin_px", "drift_prior_px_s", "replace_ratio", "max_accel_px_s2",
+            "refine_window_px", "refine_inner_frac"], minimum=None)
+        check_bools("pole", self, ["drift_correction", "column_at_slot_end", "single_edge",
+                                   "merge_moving", "refine_events"])
         check_numbers("pole", self, ["slot_ms"], strict=True)
         if round(self.slot_ms * 1000) < 1:
             raise ConfigError(f"pole.slot_ms={self.slot_ms!r}: must be at least 0.001 ms")
@@ -183,15 +178,9 @@ class PoleConfig:
             raise ConfigError(f"pole.method={self.method!r}: expected one of {METHODS}")
         if not math.isfinite(self.row):
             raise ConfigError(f"pole.row={self.row!r}: must be a finite row, px")
-        for name in ("sensor_width", "sensor_height", "min_support", "max_lines",
-                     "track_timeout_slots", "refine_min_events"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-                raise ConfigError(f"pole.{name}={value!r}: must be an integer >= 1")
-        for name in ("cluster_dtheta_deg", "cluster_drho_px", "coast_slots"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-                raise ConfigError(f"pole.{name}={value!r}: must be an integer >= 0")
+        check_ints("pole", self, ["sensor_width", "sensor_height", "min_support", "max_lines",
+                                  "track_timeout_slots", "refine_min_events"], minimum=1)
+        check_ints("pole", self, ["cluster_dtheta_deg", "cluster_drho_px", "coast_slots"])
         if self.max_width_px is not None and (
                 isinstance(self.max_width_px, bool)
                 or not isinstance(self.max_width_px, int | float | np.number)):
