@@ -89,14 +89,16 @@ def check_references(path: str | os.PathLike, f: h5py.File) -> None:
     seen: set[tuple[int, int]] = set()
     pending: list[h5py.Group] = [f]
     count = 0
-    heap = False  # whether any attribute or dataset keeps data in the global heap
+    holders: list[h5py.HLObject] = []  # objects with attributes that keep data in the heap
+    in_data = False  # whether a dataset keeps its values there (then the whole file is scanned)
     while pending:
         group = pending.pop()
         info = h5py.h5o.get_info(group.id)
         if (info.fileno, info.addr) in seen:  # a hard link back to a group already walked
             continue
         seen.add((info.fileno, info.addr))
-        heap |= _check_attrs(group)
+        if _check_attrs(group):
+            holders.append(group)
         for name in list(group.keys()):
             count += 1
             if count > MAX_OBJECTS:
@@ -106,47 +108,149 @@ def check_references(path: str | os.PathLike, f: h5py.File) -> None:
             if isinstance(obj, h5py.Group):
                 pending.append(obj)
             elif isinstance(obj, h5py.Dataset):
-                heap |= _check_attrs(obj) | obj.dtype.hasobject
+                if _check_attrs(obj):
+                    holders.append(obj)
+                in_data |= obj.dtype.hasobject
                 _check_storage(path, obj)
-    if heap:
+            elif isinstance(obj, h5py.Datatype) and _check_attrs(obj):
+                holders.append(obj)
+    if in_data:
         check_global_heaps(path, f)
+    elif holders:
+        check_global_heaps(path, f, holders)
 
 
 def _check_attrs(obj: h5py.HLObject) -> bool:
     """Open every attribute header, so that damaged ones fail here, at open, in one place;
     True if one holds variable-length data or references (kept in the global heap)."""
     heap = False
-    for name in obj.attrs:
-        heap |= obj.attrs.get_id(name).dtype.hasobject
+    for i in range(h5py.h5a.get_num_attrs(obj.id)):  # by index: no name lookups
+        heap |= h5py.h5a.open(obj.id, index=i).dtype.hasobject
     return heap
 
 
-GCOL = b"GCOL\x01\x00\x00\x00"
-"""How a global-heap collection starts: signature, version 1, three reserved zero bytes."""
+GCOL = b"GCOL\x01"
+"""How a global-heap collection starts: signature and version 1 (what HDF5 checks)."""
+
+MAX_HEAP_COLLECTIONS = 10_000
+"""Most global-heap collections the attributes' references lead to before the whole file is
+scanned instead (bounded time)."""
 
 
-def check_global_heaps(path, f: h5py.File) -> None:
+def check_global_heaps(path, f: h5py.File, holders: list[h5py.HLObject] | None = None) -> None:
     """Refuse a global-heap collection whose object table is damaged, before HDF5 reads it.
 
     Variable-length strings (our ``config``, ``source`` ...) live in global-heap collections.
     HDF5 parses a collection's objects in a loop that never advances past an object of size
-    0 (one corrupt byte), hanging the process; so every collection in the file is walked here
-    first, as HDF5 walks it. Costs one scan of the file (about 1 ms per MB), and only for
-    files with such data.
+    0 (one corrupt byte), hanging the process; so every collection HDF5 can be made to parse
+    is walked here first, as HDF5 walks it.
+
+    HDF5 parses a collection only to read a value that a heap ID (the collection's address
+    and an index) points into. ``holders`` are the objects whose attributes hold such IDs:
+    those IDs lie in the objects' headers (their attributes' values are stored there), so
+    every collection that an address anywhere in those headers points at is walked, and
+    those that the collections' own bytes point at (nested values), and so on. That reads a
+    few KB. Where a header is not one this reads with certainty (not version 1, shared
+    messages, a user block, or its chunks are not the ones HDF5 counted), and where a
+    dataset's values live in the heap (``holders`` None), every collection in the file is
+    walked instead: one scan of the file (about 1 ms per MB).
     """
-    length = f.id.get_create_plist().get_sizes()[1]  # bytes of a "length" field
+    sizes = f.id.get_create_plist().get_sizes()  # bytes of an "offset" and a "length" field
     with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as m:
-        at = m.find(GCOL)
-        while at >= 0:
-            _check_collection(path, m, at, length)
-            at = m.find(GCOL, at + len(GCOL))
+        starts = None if holders is None else _referenced_collections(m, f, holders, *sizes)
+        if starts is None:
+            return _walk_every_collection(path, m, sizes[1])
+        done: set[int] = set()
+        while starts:
+            at = starts.pop()
+            if at in done:
+                continue
+            done.add(at)
+            if len(done) > MAX_HEAP_COLLECTIONS:
+                return _walk_every_collection(path, m, sizes[1])
+            end = _check_collection(path, m, at, sizes[1])
+            if end is not None:  # values may hold heap IDs themselves (nested sequences)
+                starts |= _collections_named(m, m[at + 8:end], sizes[0])
 
 
-def _check_collection(path, m: mmap.mmap, at: int, length: int) -> None:
+def _walk_every_collection(path, m: mmap.mmap, length: int) -> None:
+    """Walk every collection signature in the file (one scan of it)."""
+    at = m.find(GCOL)
+    while at >= 0:
+        _check_collection(path, m, at, length)
+        at = m.find(GCOL, at + len(GCOL))
+
+
+def _referenced_collections(m: mmap.mmap, f: h5py.File, holders, offset: int,
+                            length: int) -> set[int] | None:
+    """Addresses of the collections that the headers of ``holders`` may point into (every
+    address-sized value at any byte of the headers that lands on a collection signature),
+    or None where a header is not read with certainty (then the file is scanned)."""
+    if offset not in (2, 4, 8) or f.id.get_create_plist().get_userblock() != 0:
+        return None
+    found: set[int] = set()
+    for obj in holders:
+        chunks = _header_chunks(m, h5py.h5o.get_info(obj.id), offset, length)
+        if chunks is None:
+            return None
+        for start, end in chunks:
+            found |= _collections_named(m, m[start:end], offset)
+    return found
+
+
+def _header_chunks(m: mmap.mmap, info, offset: int, length: int
+                   ) -> list[tuple[int, int]] | None:
+    """The byte ranges of a version-1 object header: its first chunk and those continuation
+    messages add, read as HDF5 reads them; None unless they are exactly the chunks HDF5
+    counted (number and total size) and no message is stored elsewhere (shared)."""
+    hdr = info.hdr
+    addr = info.addr
+    if hdr.version != 1 or hdr.mesg.shared or addr + 16 > len(m) or m[addr] != 1:
+        return None
+    first = addr + 16  # prefix: version, reserved, messages (2), references (4), size (4), pad
+    chunks = [(addr, first + int.from_bytes(m[addr + 8:addr + 12], "little"))]
+    todo = [(first, chunks[0][1])]
+    while todo:
+        p, end = todo.pop(0)
+        if end > len(m) or len(chunks) > hdr.nchunks:
+            return None
+        while p + 8 <= end:  # message: type (2), size (2), flags (1), reserved (3), data
+            kind = int.from_bytes(m[p:p + 2], "little")
+            size = int.from_bytes(m[p + 2:p + 4], "little")
+            if size % 8 or p + 8 + size > end:
+                return None
+            if kind == 0x10:  # continuation: address and length of the next chunk
+                if size < offset + length:
+                    return None
+                at = int.from_bytes(m[p + 8:p + 8 + offset], "little")
+                n = int.from_bytes(m[p + 8 + offset:p + 8 + offset + length], "little")
+                chunks.append((at, at + n))
+                todo.append((at, at + n))
+            p += 8 + size
+        if p != end:
+            return None
+    if len(chunks) != hdr.nchunks or sum(e - s for s, e in chunks) != hdr.space.total:
+        return None
+    return chunks
+
+
+def _collections_named(m: mmap.mmap, raw: bytes, offset: int) -> set[int]:
+    """Every address-sized little-endian value at any byte of ``raw`` that points at a
+    collection signature in ``m``."""
+    found = set()
+    for k in range(min(offset, len(raw))):
+        at = np.frombuffer(raw, f"<u{offset}", (len(raw) - k) // offset, k)
+        found.update(at[(at > 0) & (at <= len(m) - 16)].tolist())
+    return {at for at in found if m[at:at + len(GCOL)] == GCOL}
+
+
+def _check_collection(path, m: mmap.mmap, at: int, length: int) -> int | None:
+    """Walk the collection at byte ``at`` as HDF5 does; return where it ends (None for a
+    chance match of the signature)."""
     size = int.from_bytes(m[at + 8:at + 8 + length], "little")
     end = at + size
     if size < 4096 or end > len(m):
-        return  # not a collection HDF5 wrote (they are >= 4 KiB): a chance match in data
+        return None  # not a collection HDF5 wrote (they are >= 4 KiB): a chance match in data
     header = 8 + length  # object: index (2), references (2), reserved (4), size (length)
     p = at + 8 + length
     while p + header <= end:  # what is left after the last object header is free space
@@ -158,6 +262,7 @@ def _check_collection(path, m: mmap.mmap, at: int, length: int) -> None:
                 f"{path}: the global heap at byte {at} is damaged (object {index} at byte {p} "
                 f"has size {obj}); the file is corrupt")
         p += need
+    return end
 
 
 def _resolve(path, group: h5py.Group, name: str, depth: int = 0):
@@ -166,12 +271,12 @@ def _resolve(path, group: h5py.Group, name: str, depth: int = 0):
     Soft links are followed here, one path component at a time, rather than by HDF5: a soft
     link into an external link would otherwise open the other file before it is refused.
     """
-    where = f"{path}: {group.name.rstrip('/')}/{name}"
     link = group.get(name, getlink=True)
-    if link is None:
-        raise CorruptFileError(f"{where} does not exist (a soft link points at it)")
     if isinstance(link, h5py.HardLink):
         return group[name]
+    where = f"{path}: {group.name.rstrip('/')}/{name}"
+    if link is None:
+        raise CorruptFileError(f"{where} does not exist (a soft link points at it)")
     if isinstance(link, h5py.ExternalLink):
         raise CorruptFileError(
             f"{where} is an external link to {link.filename}:{link.path}; eventkit reads only "
@@ -313,6 +418,18 @@ def int_scalar(path, f: h5py.File, name: str, default: int | None = None) -> int
     if not np.iinfo(np.int64).min <= value <= np.iinfo(np.int64).max:
         raise CorruptFileError(f"{path}: /{name}={value} does not fit int64 µs")
     return value
+
+
+def read_into(path, ds: h5py.Dataset, start: int, out: np.ndarray) -> None:
+    """Rows ``start:start + len(out)`` of the 1-D dataset ``ds`` into ``out`` (contiguous, of
+    ``ds``'s dtype), with no array allocated; read failures become :class:`CorruptFileError`."""
+    try:
+        space = ds.id.get_space()
+        space.select_hyperslab((start,), (len(out),))
+        ds.id.read(h5py.h5s.create_simple((len(out),)), space, out)
+    except (OSError, RuntimeError, ValueError) as e:
+        raise CorruptFileError(
+            f"{path}: cannot read {ds.name} ({e}); the file is truncated or corrupt") from e
 
 
 def read(path, ds: h5py.Dataset, selection=()) -> np.ndarray:

@@ -41,6 +41,19 @@ from eventkit.schema import (
 
 _INT64 = (int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max))
 
+READ_BLOCK = 1 << 20
+"""Most rows of a column read from the file at once by :meth:`Recording.events` (one HDF5
+read per column into a buffer, then packed into the events: memory beyond the result is
+bounded by this many events)."""
+
+UNPACK_ROWS = 1 << 14
+"""Events taken apart into columns at a time by :meth:`RecordingWriter.append` (the block
+being read stays in the CPU cache while its four fields are copied out)."""
+
+PACK_ROWS = 1 << 14
+"""Events packed at a time from the column buffers into the structured array: the part of
+the output being written stays in the CPU cache while its four fields are filled."""
+
 
 class RecordingWriter(KeepOnSuccess):
     """Stream events (and other groups) into a recording file.
@@ -62,7 +75,8 @@ class RecordingWriter(KeepOnSuccess):
     force : bool
         Overwrite an existing file.
     compression : str
-        See :data:`eventkit.h5out.COMPRESSIONS`; Blosc-LZ4 by default (as DSEC).
+        See :data:`eventkit.h5out.COMPRESSIONS`; Blosc (BloscLZ) by default, which DSEC's
+        tools read as they read their own Blosc files.
     flush_interval_s : float
         The file is flushed at least this often while appending.
 
@@ -75,7 +89,7 @@ class RecordingWriter(KeepOnSuccess):
 
     def __init__(self, path, *, width: int, height: int, source: str,
                  config: Mapping[str, Any] | None = None, t_offset: int | None = None,
-                 fov_deg: float = 65.0, force: bool = False, compression: str = "blosc-lz4",
+                 fov_deg: float = 65.0, force: bool = False, compression: str = "blosc",
                  flush_interval_s: float = 1.0):
         self.meta = RecordingMeta(
             sensor_width=int(width), sensor_height=int(height), source=source,
@@ -116,23 +130,46 @@ class RecordingWriter(KeepOnSuccess):
         if len(events) == 0:
             return
         where = str(self.path)
-        check_monotonic(events["t"], previous=self._last_t, offset=self.n_events, where=where)
-        check_bounds(events, self.meta.sensor_width, self.meta.sensor_height,
-                     offset=self.n_events, where=where)
+        t_in = events["t"]
+        if self._last_t is not None and t_in[0] < self._last_t:
+            check_monotonic(t_in, previous=self._last_t, offset=self.n_events, where=where)
+        # Taken apart into contiguous columns, a cached block at a time: t relative to the
+        # offset (the first event's if not yet known), x, y, p; they go to the file without
+        # another copy. The checks run on them; the full ones, for their messages, only for
+        # a chunk that fails.
+        t_offset = int(t_in[0]) if self.t_offset is None else self.t_offset
+        t = np.empty(len(events), dtype=np.int64)
+        columns = {name: np.empty(len(events), dtype=events.dtype[name]) for name in "xyp"}
+        for a in range(0, len(events), UNPACK_ROWS):  # a block at a time, in the CPU cache
+            block = events[a:a + UNPACK_ROWS]
+            part = t[a:a + UNPACK_ROWS]
+            if block.dtype["t"] == np.int64:
+                np.subtract(block["t"], t_offset, out=part)
+            else:
+                part[...] = block["t"]
+                part -= t_offset
+            for name, values in columns.items():
+                values[a:a + UNPACK_ROWS] = block[name]
+        if (t[1:] < t[:-1]).any():
+            check_monotonic(t_in, previous=self._last_t, offset=self.n_events, where=where)
+        if (int(columns["x"].max()) >= self.meta.sensor_width
+                or int(columns["y"].max()) >= self.meta.sensor_height):
+            check_bounds(events, self.meta.sensor_width, self.meta.sensor_height,
+                         offset=self.n_events, where=where)
         if self.t_offset is None:
-            self._write_t_offset(int(events["t"][0]))
-        t = events["t"].astype(np.int64) - self.t_offset
+            self._write_t_offset(t_offset)
         if t[0] < 0:
             raise EventkitError(
                 f"{where}: event index {self.n_events} at {int(events['t'][0])} us lies before "
                 f"t_offset {self.t_offset} us"
             )
         last_ms = int(t[-1]) // 1000
-        self.out.append("ms_to_idx", ms_to_idx_entries(t, self._next_ms, last_ms, self.n_events))
+        self.out.append("ms_to_idx", ms_to_idx_entries(t, self._next_ms, last_ms, self.n_events),
+                        copy=False)
         self._next_ms = last_ms + 1
-        for name in ("x", "y", "p"):
-            self.out.append(f"events/{name}", events[name])
-        self.out.append("events/t", t)  # last, so a reader never sees t ahead of x/y/p
+        for name, values in columns.items():
+            self.out.append(f"events/{name}", values, copy=False)
+        self.out.append("events/t", t, copy=False)  # last, so a reader never sees t ahead of x/y/p
         self.n_events += len(events)
         self._last_t = int(events["t"][-1])
 
@@ -264,8 +301,20 @@ class Recording:
         stop = self.n_events if stop is None else min(stop, self.n_events)
         start = min(max(start, 0), stop)
         out = np.empty(stop - start, dtype=EVENT_DTYPE)
-        for name, ds in self._ds.items():
-            out[name] = h5in.read(self.path, ds, np.s_[start:stop])
+        # Each column is read into a buffer of its own dtype (packing converts it as NumPy
+        # assignment does), at most READ_BLOCK rows at a time, then packed.
+        buffers = {name: np.empty(min(READ_BLOCK, stop - start), dtype=ds.dtype)
+                   for name, ds in self._ds.items()}
+        for a in range(start, stop, READ_BLOCK):
+            n = min(READ_BLOCK, stop - a)
+            columns = [(name, buf[:n]) for name, buf in buffers.items()]
+            for name, values in columns:
+                h5in.read_into(self.path, self._ds[name], a, values)
+            for i in range(0, n, PACK_ROWS):  # fill a cached part of `out` at a time
+                j = min(i + PACK_ROWS, n)
+                part = out[a - start + i:a - start + j]
+                for name, values in columns:
+                    part[name] = values[i:j]
         return out
 
     def index_at(self, t_us: int) -> int:

@@ -200,3 +200,84 @@ def test_killed_writer_leaves_a_readable_partial_file(tmp_path):
         assert not rec.complete and len(rec) == 5000
         assert len(rec.time_window(1000, 2000)) == 1000
         assert len(rec.time_window(4500, 10_000)) == 500
+
+
+# --- the I/O paths: blocks, earlier defaults, other column dtypes ---------------------------
+
+def test_reads_and_writes_cut_into_blocks_give_the_same_events(tmp_path, monkeypatch):
+    import eventkit.recording as recording
+
+    monkeypatch.setattr(recording, "UNPACK_ROWS", 113)
+    monkeypatch.setattr(recording, "READ_BLOCK", 1000)
+    monkeypatch.setattr(recording, "PACK_ROWS", 97)
+    events = random_stream(np.random.default_rng(8), 20_000, t0=777)
+    path = write(tmp_path / "r.h5", events, chunks=9, t_offset=None)
+    rng = np.random.default_rng(9)
+    with Recording(path) as rec:
+        np.testing.assert_array_equal(rec.events()["t"] + rec.t_offset, events["t"])
+        for _ in range(30):
+            a, b = sorted(rng.integers(0, 20_001, 2))
+            back = rec.events(a, b)
+            np.testing.assert_array_equal(back[["x", "y", "p"]], events[a:b][["x", "y", "p"]])
+            np.testing.assert_array_equal(back["t"] + rec.t_offset, events["t"][a:b])
+        assert_ms_to_idx_invariants(rec.h5)
+
+
+def test_a_decrease_across_appends_and_a_time_before_the_offset_are_refused(tmp_path):
+    w = RecordingWriter(tmp_path / "r.h5", width=128, height=128, source="test", t_offset=500)
+    w.append(make_events([600, 700], [1, 2], [1, 2], [0, 1]))
+    with pytest.raises(NonMonotonicTimestampsError, match="index 2 "):
+        w.append(make_events([650, 800], [1, 2], [1, 2], [0, 1]))
+    with pytest.raises(Exception, match="lies before t_offset 500"):
+        RecordingWriter(tmp_path / "s.h5", width=8, height=8, source="test",
+                        t_offset=500).append(make_events([400], [1], [1], [1]))
+    w.discard()
+
+
+def _write_by_hand(path, events, blosc, dtypes=None):
+    """A recording written with h5py directly: the layout, with given compression/dtypes."""
+    from eventkit.schema import RecordingMeta, ms_to_idx_entries
+
+    meta = RecordingMeta(sensor_width=128, sensor_height=128, source="test",
+                         created_by="eventkit 0.1.0", complete=True)
+    t = events["t"].astype(np.int64)
+    with h5py.File(path, "w") as f:
+        f.attrs.update(meta.to_attrs())
+        for name in "txyp":
+            values = t if name == "t" else events[name]
+            if dtypes and name in dtypes:
+                values = values.astype(dtypes[name])
+            f.create_dataset(f"events/{name}", data=values, chunks=(65536,),
+                             maxshape=(None,), **blosc)
+        last = int(t[-1]) // 1000
+        f["ms_to_idx"] = np.append(ms_to_idx_entries(t, 0, last, 0), len(t)).astype("<u8")
+        f["t_offset"] = np.int64(0)
+    return path
+
+
+def test_files_written_with_the_earlier_defaults_read_as_before(tmp_path):
+    # eventkit 0.1.0 wrote every column Blosc-LZ4 level 5 with byte shuffle
+    from hdf5plugin import Blosc
+
+    events = random_stream(np.random.default_rng(10), 150_000)
+    old = _write_by_hand(tmp_path / "old.h5", events, Blosc("lz4", 5, Blosc.SHUFFLE))
+    new = write(tmp_path / "new.h5", events, chunks=3)
+    for path in (old, new):
+        with Recording(path) as rec:
+            np.testing.assert_array_equal(rec.events(), events)
+            np.testing.assert_array_equal(np.concatenate(list(rec.iter_chunks(40_000))), events)
+            np.testing.assert_array_equal(rec.time_window(100_000, 900_000),
+                                          events[(events["t"] >= 100_000)
+                                                 & (events["t"] < 900_000)])
+
+
+def test_columns_of_other_integer_dtypes_read_as_event_dtype(tmp_path):
+    from hdf5plugin import Blosc
+
+    events = random_stream(np.random.default_rng(11), 5000, width=100, height=100)
+    path = _write_by_hand(tmp_path / "r.h5", events, Blosc("zstd", 1, Blosc.SHUFFLE),
+                          dtypes={"t": "<u4", "x": "u1", "y": "<i4", "p": "?"})
+    with Recording(path) as rec:
+        back = rec.events()
+    assert back.dtype == EVENT_DTYPE
+    np.testing.assert_array_equal(back, events)

@@ -372,6 +372,77 @@ def test_a_damaged_global_heap_is_refused_not_looped_on(tmp_path):
         assert_refused((done.returncode, done.stdout, done.stderr), "global heap")
 
 
+def _damage_collection_holding(path: Path, marker: bytes) -> None:
+    """Zero the first object header of the global-heap collection that holds ``marker``."""
+    raw = bytearray(path.read_bytes())
+    at = raw.index(marker)
+    at = raw.rindex(b"GCOL\x01\x00\x00\x00", 0, at)
+    raw[at + 16:at + 32] = bytes(16)
+    path.write_bytes(bytes(raw))
+
+
+def _info_in_a_child(src: Path):
+    done = subprocess.run([sys.executable, "-m", "eventkit", "info", str(src)],
+                          capture_output=True, text=True, timeout=120)
+    return done.returncode, done.stdout, done.stderr
+
+
+@pytest.mark.parametrize("where", ["dataset attribute", "group attribute, v2 headers",
+                                   "dataset values", "sequences in an attribute"])
+def test_a_damaged_heap_anywhere_a_value_points_is_refused(tmp_path, where):
+    # Each string is longer than a collection's 4 KiB, so it gets a collection of its own:
+    # the one damaged is reached only through that attribute or dataset.
+    src = write_recording(tmp_path / "rec.h5")
+    note = "N" * 5000
+    if where == "dataset attribute":
+        with h5py.File(src, "r+") as f:
+            f["events/t"].attrs["note"] = note
+    elif where == "group attribute, v2 headers":
+        with h5py.File(src, "r+", libver="latest") as f:
+            f.create_group("notes", track_order=True).attrs["note"] = note
+    elif where == "dataset values":
+        with h5py.File(src, "r+") as f:
+            f.create_dataset("notes", data=[note, "short"], dtype=h5py.string_dtype())
+    else:
+        sequences = np.empty(2, dtype=object)
+        sequences[:] = [np.frombuffer(b"N" * 5000, np.uint8), np.zeros(3, np.uint8)]
+        with h5py.File(src, "r+") as f:
+            f.attrs.create("notes", data=sequences, dtype=h5py.vlen_dtype(np.uint8))
+    _damage_collection_holding(src, b"N" * 64)
+    assert_refused(_info_in_a_child(src), "global heap")
+
+
+def test_opening_reads_the_heap_collections_attributes_point_at_not_the_whole_file(
+        tmp_path, monkeypatch):
+    import eventkit.h5in as h5in
+
+    scans = []
+    monkeypatch.setattr(h5in, "_walk_every_collection", lambda *args: scans.append(args))
+    src = write_recording(tmp_path / "rec.h5", ground_truth=True)
+    with Recording(src) as rec:
+        assert rec.meta.source == "sim"
+    assert scans == []  # our recordings: a few KB of headers, however large the file
+    with h5py.File(src, "r+") as f:
+        f.create_dataset("notes", data=["a", "b"], dtype=h5py.string_dtype())
+    with Recording(src):
+        pass
+    assert len(scans) == 1  # values in the heap: every collection in the file
+
+
+def test_a_collection_signature_inside_event_data_does_not_refuse_the_file(tmp_path):
+    # Uncompressed x values that spell a damaged collection: HDF5 never parses them as one
+    # (nothing points there), so the file is read; a scan for signatures refused it.
+    fake = b"GCOL\x01\x00\x00\x00" + (8192).to_bytes(8, "little") + bytes(16)
+    x = np.resize(np.frombuffer(fake, "<u2"), 20_000)
+    n = len(x)
+    with RecordingWriter(tmp_path / "rec.h5", width=65535, height=8, source="sim",
+                         t_offset=0, compression="none") as w:
+        w.append(make_events(np.arange(n), x, np.zeros(n), np.ones(n)))
+    assert fake in (tmp_path / "rec.h5").read_bytes()
+    with Recording(tmp_path / "rec.h5") as rec:
+        np.testing.assert_array_equal(rec.events()["x"], x)
+
+
 # --------------------------------------------------------------------------------------------
 # 9, 11. values that overflow
 # --------------------------------------------------------------------------------------------

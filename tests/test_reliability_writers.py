@@ -281,7 +281,7 @@ def test_sigterm_in_the_first_second_of_record_is_ctrl_c(tmp_path, delay_s):
 
 
 def test_sigterm_during_convert_is_ctrl_c_and_leaves_nothing(tmp_path):
-    src, out = _npy(tmp_path / "big.npy", 2_000_000), tmp_path / "k.h5"
+    src, out = _npy(tmp_path / "big.npy", 6_000_000), tmp_path / "k.h5"
     rc, _, stderr = _signal_after_partial(
         ["convert", src, out, "--width", 128, "--height", 128, "--compression", "gzip",
          "--sort"], out, signal.SIGTERM, 0.0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -59,35 +60,71 @@ def _window_memory(path: Path) -> dict:
     return json.loads(out.stdout)
 
 
-def run(n_events: int = 10_000_000, *, compression: str = "blosc-lz4") -> list[dict]:
-    """Write, read and window-iterate a generated stream; return one row per measurement."""
+def _spread(times: list[float], n_events: int) -> dict:
+    """The median round and the spread over the rounds, as seconds and as events/s."""
+    median = statistics.median(times)
+    return {"seconds": median, "seconds_min": min(times), "seconds_max": max(times),
+            "rounds": len(times), "all_seconds": times, "events_per_s": n_events / median,
+            "events_per_s_min": n_events / max(times), "events_per_s_max": n_events / min(times)}
+
+
+def _write(path: Path, chunks: list[np.ndarray], compression: str) -> float:
+    start = time.perf_counter()
+    with RecordingWriter(path, width=128, height=128, source="bench", t_offset=0,
+                         compression=compression) as writer:
+        for chunk in chunks:
+            writer.append(chunk)
+    return time.perf_counter() - start
+
+
+def _read(path: Path) -> tuple[float, int]:
+    start = time.perf_counter()
+    with Recording(path) as rec:
+        n_read = sum(len(c) for c in rec.iter_chunks(1_000_000))
+    return time.perf_counter() - start, n_read
+
+
+def run(n_events: int = 10_000_000, *, compression: str = "blosc", rounds: int = 5,
+        window_rounds: int = 3) -> list[dict]:
+    """Write, read and window-iterate a generated stream; return one row per measurement.
+
+    Each of ``rounds`` rounds writes a new file (``RecordingWriter.append`` of 1M-event
+    chunks, close included) and reads it back (``Recording.iter_chunks(1_000_000)``, open
+    included); a first, untimed round of one chunk loads the Blosc plugin. The 50 ms windows
+    are iterated ``window_rounds`` times, each in a fresh subprocess (start-up included).
+    Rows carry the median round (``seconds``, ``events_per_s``), the spread
+    (``seconds_min``/``seconds_max``, ``events_per_s_min``/``events_per_s_max``),
+    ``rounds`` and ``all_seconds``.
+    """
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "bench.h5"
         chunks = list(generated_stream(n_events))
-        start = time.perf_counter()
-        with RecordingWriter(path, width=128, height=128, source="bench", t_offset=0,
-                             compression=compression) as writer:
-            for chunk in chunks:
-                writer.append(chunk)
-        write_s = time.perf_counter() - start
+        warm = Path(tmp) / "warm.h5"
+        _write(warm, chunks[:1], compression)
+        _read(warm)
+        writes, reads = [], []
+        for i in range(rounds):  # interleaved, so that both see the same moments of load
+            path = Path(tmp) / f"bench{i}.h5"
+            writes.append(_write(path, chunks, compression))
+            size = path.stat().st_size
+            seconds, n_read = _read(path)
+            reads.append(seconds)
+            if i + 1 < rounds:
+                path.unlink()
         del chunks
-        size = path.stat().st_size
-        start = time.perf_counter()
-        with Recording(path) as rec:
-            n_read = sum(len(c) for c in rec.iter_chunks(1_000_000))
-        read_s = time.perf_counter() - start
-        start = time.perf_counter()
-        memory = _window_memory(path)
-        window_s = time.perf_counter() - start
+        windows, memory = [], []
+        for _ in range(window_rounds):
+            start = time.perf_counter()
+            memory.append(_window_memory(path))
+            windows.append(time.perf_counter() - start)
     base = {"benchmark": "io", "events": n_events, "compression": compression}
+    peak = {key: max(m[key] for m in memory) for key in memory[0]}
     return [
-        base | {"measure": "write", "seconds": write_s, "events_per_s": n_events / write_s,
-                "file_bytes": size, "bytes_per_event": size / n_events},
-        base | {"measure": "read (1M-event chunks)", "seconds": read_s,
-                "events_per_s": n_read / read_s},
-        base | {"measure": "iterate 50 ms windows (subprocess)", "seconds": window_s,
-                "events_per_s": memory["events"] / window_s,
-                "peak_rss_increase_bytes": memory["peak_rss_increase"],
-                "peak_numpy_bytes": memory["peak_traced"],
-                "largest_window_bytes": memory["largest_window"], "file_bytes": size},
+        base | {"measure": "write"} | _spread(writes, n_events)
+        | {"file_bytes": size, "bytes_per_event": size / n_events},
+        base | {"measure": "read (1M-event chunks)"} | _spread(reads, n_read),
+        base | {"measure": "iterate 50 ms windows (subprocess)"}
+        | _spread(windows, peak["events"])
+        | {"peak_rss_increase_bytes": peak["peak_rss_increase"],
+           "peak_numpy_bytes": peak["peak_traced"],
+           "largest_window_bytes": peak["largest_window"], "file_bytes": size},
     ]
