@@ -39,6 +39,7 @@ Examples
 ([400, 800], [1, 1], [1, 1])
 """
 
+
 from __future__ import annotations
 
 import copy
@@ -47,11 +48,25 @@ import time
 from dataclasses import dataclass
 from typing import Literal
 
-import numba
 import numpy as np
 
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import EVENT_DTYPE, empty_events
+from recorders._dvs_pixels import _pixel_events_kernel, _pixel_events_python
+from recorders.dvs_config import PRESETS, DVSConfig
+from recorders.dvs_frames import (
+    _INTENSITY_OFFSET_DN,
+    DN_MAX,
+    LUMA_WEIGHTS,
+    MAX_LOG_CHANGE,
+    _check_time,
+    _frame_to_dn,
+    _lin_log,
+    log_intensity,
+    max_log_change,
+    next_step_us,
+    percentile,
+)
 
 __all__ = [
     "DVSConfig",
@@ -63,174 +78,9 @@ __all__ = [
     "log_intensity",
     "max_log_change",
     "next_step_us",
+    "percentile",
     "bench",
 ]
-
-PRESETS = ("clean", "realistic")
-"""Names accepted by :meth:`DVSConfig.preset`."""
-
-LUMA_WEIGHTS = (0.299, 0.587, 0.114)
-"""Weights of R, G, B in the luma of an RGB frame (ITU-R BT.601, what OpenCV's
-``cvtColor(..., COLOR_RGB2GRAY)`` uses and so what v2e's grey frames are made with); the
-luma is kept in floating point, not rounded to uint8."""
-
-MAX_LOG_CHANGE = 0.1
-"""Default bound on the per-pixel lin-log change between two rendered frames for adaptive
-sampling, ln units: half the nominal threshold, so a pixel crosses at most one threshold per
-step and linear interpolation of its crossing times stays accurate (ESIM, Sect. 3.2, samples
-so that the brightness change per step stays a fraction of the contrast threshold)."""
-
-DN_MAX = 255.0
-"""A float intensity of 1.0 is 255 digital numbers (DN), v2e's 8-bit scale."""
-
-_INTENSITY_OFFSET_DN = 20.0
-"""v2e's ``rescale_intensity_frame``: the filter's relative speed is (DN + 20) / 275."""
-
-
-def _is_number(value) -> bool:
-    return not isinstance(value, bool) and isinstance(
-        value, (int, float, np.integer, np.floating))
-
-
-def _check_number(name: str, value, *, minimum: float, strict: bool) -> None:
-    if not _is_number(value):
-        raise ConfigError(f"dvs.{name}: expected a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v < minimum or (strict and v == minimum):
-        op = ">" if strict else ">="
-        raise ConfigError(f"dvs.{name}: must be finite and {op} {minimum}, got {value!r}")
-
-
-@dataclass(frozen=True, kw_only=True)
-class DVSConfig:
-    """Parameters of the DVS pixel. The defaults are v2e's, i.e. the "realistic" preset.
-
-    Examples
-    --------
-    >>> DVSConfig() == DVSConfig.preset("realistic")
-    True
-    >>> DVSConfig.preset("clean").refractory_us, DVSConfig.preset("clean").threshold_sigma
-    (0, 0.0)
-    >>> DVSConfig.preset("clean", threshold_on=0.3).threshold_on
-    0.3
-    """
-
-    threshold_on: float = 0.2
-    """Nominal ON threshold: log-intensity increase (ln units) per ON event (v2e paper and
-    ``v2e.py --pos_thres`` default 0.2; ESIM's contrast threshold C)."""
-
-    threshold_off: float = 0.2
-    """Nominal OFF threshold: log-intensity decrease (ln units) per OFF event (v2e
-    ``--neg_thres`` default 0.2)."""
-
-    threshold_sigma: float = 0.03
-    """Per-pixel threshold mismatch: each pixel's ON and OFF thresholds are drawn
-    independently from N(threshold, sigma), ln units (v2e ``--sigma_thres`` default 0.03;
-    ESIM's sigma_C). 0 gives every pixel the nominal thresholds."""
-
-    threshold_min: float = 0.01
-    """Drawn thresholds are clipped to at least this, ln units (v2e clamps at 0.01)."""
-
-    cutoff_hz: float = 300.0
-    """3 dB cutoff of the photoreceptor low-pass at full white (255 DN); at intensity DN the
-    cutoff is ``cutoff_hz * (DN + 20) / 275``, so dark pixels are slower (v2e
-    ``--cutoff_hz`` default 300 and ``rescale_intensity_frame``). 0 disables the filter."""
-
-    lin_log_dn: float = 20.0
-    """Lin-log knee in DN (0-255): below it the response is linear,
-    ``DN * ln(knee) / knee``, above it ``ln(DN)`` (v2e ``lin_log``, threshold 20 DN). Must be
-    above 1. A float frame's intensity 1.0 is 255 DN."""
-
-    leak_rate_hz: float = 0.01
-    """Leak: the reference drifts down at ``rate * theta_on`` per second, so a static pixel
-    emits ON events at about this rate, Hz (v2e ``--leak_rate_hz`` default 0.01). 0
-    disables it."""
-
-    leak_rate_sigma_decades: float = 0.1
-    """Per-pixel leak-rate mismatch: a pixel's rate is ``leak_rate_hz * 10**(s * z)``,
-    z ~ N(0, 1), s this value (v2e ``noise_rate_cov_decades`` 0.1: log-normal, median
-    ``leak_rate_hz``)."""
-
-    shot_noise_rate_hz: float = 0.001
-    """Shot noise: Poisson events of random polarity, this rate per pixel, Hz (v2e
-    ``--shot_noise_rate_hz`` default 0.001; v2e makes it depend on intensity and threshold,
-    this emulator does not). 0 disables it."""
-
-    refractory_us: int = 500
-    """Refractory period after each event, µs: crossings and shot noise during it are
-    dropped; the reference stays the log intensity at the event, so a change past a
-    threshold at the end of the period fires one event then (v2e ``--refractory_period``
-    default 0.5 ms)."""
-
-    random_initial_reference: bool = True
-    """Start each pixel's reference a uniform random fraction of its ON threshold below the
-    first frame's log intensity, so leak events start at once at a steady rate and a pixel's
-    first ON event is not synchronised with its neighbours' (early v2e versions did this when
-    the leak was on). False: the reference is the first frame."""
-
-    def __post_init__(self) -> None:
-        _check_number("threshold_on", self.threshold_on, minimum=0.0, strict=True)
-        _check_number("threshold_off", self.threshold_off, minimum=0.0, strict=True)
-        _check_number("threshold_sigma", self.threshold_sigma, minimum=0.0, strict=False)
-        _check_number("threshold_min", self.threshold_min, minimum=0.0, strict=True)
-        _check_number("cutoff_hz", self.cutoff_hz, minimum=0.0, strict=False)
-        _check_number("lin_log_dn", self.lin_log_dn, minimum=1.0, strict=True)
-        _check_number("leak_rate_hz", self.leak_rate_hz, minimum=0.0, strict=False)
-        _check_number("leak_rate_sigma_decades", self.leak_rate_sigma_decades, minimum=0.0,
-                      strict=False)
-        _check_number("shot_noise_rate_hz", self.shot_noise_rate_hz, minimum=0.0,
-                      strict=False)
-        if isinstance(self.refractory_us, bool) or not isinstance(
-                self.refractory_us, (int, np.integer)) or self.refractory_us < 0:
-            raise ConfigError(
-                f"dvs.refractory_us: expected an integer >= 0 (µs), got {self.refractory_us!r}"
-            )
-        if not isinstance(self.random_initial_reference, (bool, np.bool_)):
-            raise ConfigError(
-                "dvs.random_initial_reference: expected True or False, got "
-                f"{self.random_initial_reference!r}"
-            )
-        for name in ("threshold_on", "threshold_off"):
-            if getattr(self, name) < self.threshold_min:
-                raise ConfigError(
-                    f"dvs.{name}={getattr(self, name)!r} is below dvs.threshold_min="
-                    f"{self.threshold_min!r}; lower threshold_min"
-                )
-
-    @classmethod
-    def preset(cls, name: str, **overrides) -> DVSConfig:
-        """A named configuration, optionally with some fields changed.
-
-        Parameters
-        ----------
-        name : {"clean", "realistic"}
-            ``"realistic"``: v2e's defaults (the field defaults above). ``"clean"``: the
-            ideal pixel, as v2e's ``--dvs_params clean`` but without mismatch: nominal
-            thresholds everywhere, no low-pass, no leak, no shot noise, no refractory period,
-            reference = first frame. Same thresholds and lin-log knee as "realistic".
-        **overrides
-            Fields to change, e.g. ``threshold_on=0.3``.
-
-        Raises
-        ------
-        ConfigError
-            For an unknown name or field, or an invalid value.
-        """
-        if name == "realistic":
-            fields = {}
-        elif name == "clean":
-            fields = dict(threshold_sigma=0.0, cutoff_hz=0.0, leak_rate_hz=0.0,
-                          shot_noise_rate_hz=0.0, refractory_us=0,
-                          random_initial_reference=False)
-        else:
-            raise ConfigError(
-                f"DVSConfig.preset: unknown preset {name!r}; known: {', '.join(PRESETS)}"
-            )
-        fields.update(overrides)
-        try:
-            return cls(**fields)
-        except TypeError as e:
-            raise ConfigError(f"DVSConfig.preset({name!r}): {e}") from e
 
 
 @dataclass
@@ -280,359 +130,6 @@ class DVSState:
             return None
         return self.log_intensity - self.delta
 
-
-# --- frames ---------------------------------------------------------------------------------
-
-
-def _frame_to_dn(frame, width: int | None, height: int | None, where: str) -> np.ndarray:
-    """Validate a frame and return its intensity in DN (0-255) as a new float64 (H, W) array."""
-    if not isinstance(frame, np.ndarray):
-        raise EventkitError(
-            f"{where}: expected a frame as a NumPy array, got {type(frame).__name__}"
-        )
-    shape = frame.shape
-    if width is None:
-        if frame.ndim not in (2, 3):
-            raise EventkitError(
-                f"{where}: frame has shape {shape}, expected (H, W) (grey) or (H, W, 3) (RGB)"
-            )
-        height, width = shape[:2]
-    grey = frame.ndim == 2 and shape == (height, width)
-    rgb = frame.ndim == 3 and shape == (height, width, 3)
-    if not (grey or rgb):
-        hint = ""
-        if frame.ndim == 3 and shape[:2] == (height, width) and shape[2] == 4:
-            hint = "; drop the alpha channel (frame[..., :3])"
-        elif frame.ndim in (2, 3) and frame.shape[:2] == (width, height) != (height, width):
-            hint = "; the frame looks transposed: frames are (height, width), row = y"
-        raise EventkitError(
-            f"{where}: frame has shape {shape}, expected ({height}, {width}) (grey) or "
-            f"({height}, {width}, 3) (RGB) for the {width}x{height} sensor{hint}"
-        )
-    if frame.dtype == np.uint8:
-        dn = frame.astype(np.float64)
-    elif frame.dtype.kind == "f":
-        lo = frame.min() if frame.size else 0.0
-        hi = frame.max() if frame.size else 0.0
-        if not (lo >= 0.0 and hi <= 1.0):  # also catches NaN
-            bad = "NaN" if np.isnan(lo) or np.isnan(hi) else f"range [{lo:g}, {hi:g}]"
-            raise EventkitError(
-                f"{where}: float frame has {bad}; float intensities must be finite and in "
-                "[0, 1] (1.0 = white = 255 DN), or pass uint8"
-            )
-        dn = frame.astype(np.float64) * DN_MAX
-    else:
-        raise EventkitError(
-            f"{where}: frame dtype {frame.dtype} is not supported; pass uint8 (0-255) or "
-            "float intensities in [0, 1]"
-        )
-    if rgb:
-        r, g, b = LUMA_WEIGHTS
-        dn = dn[..., 0] * r + dn[..., 1] * g + dn[..., 2] * b
-    return dn
-
-
-def _lin_log(dn: np.ndarray, knee: float) -> np.ndarray:
-    """v2e's lin-log of DN values: linear below ``knee``, natural log above."""
-    out = np.log(np.maximum(dn, knee))
-    np.copyto(out, dn * (math.log(knee) / knee), where=dn <= knee)
-    return out
-
-
-def log_intensity(frame: np.ndarray, *, config: DVSConfig | None = None) -> np.ndarray:
-    """The lin-log intensity of a frame, as the pixel sees it before the low-pass filter.
-
-    Parameters
-    ----------
-    frame : (H, W) float or uint8 ndarray, or (H, W, 3) uint8 or float ndarray
-        Float intensities in [0, 1] (1.0 = 255 DN), uint8 DN, or RGB (luma with
-        :data:`LUMA_WEIGHTS`).
-    config : DVSConfig, optional
-        Only ``lin_log_dn`` is used (the default 20 DN if omitted).
-
-    Returns
-    -------
-    log_i : (H, W) float64 ndarray
-        ``DN * ln(k) / k`` for ``DN <= k``, ``ln(DN)`` above, with ``k = lin_log_dn``.
-
-    Examples
-    --------
-    >>> log_intensity(np.array([[0, 10, 20, 255]], dtype=np.uint8)).round(4).tolist()
-    [[0.0, 1.4979, 2.9957, 5.5413]]
-    """
-    cfg = DVSConfig() if config is None else config
-    return _lin_log(_frame_to_dn(frame, None, None, "log_intensity"), float(cfg.lin_log_dn))
-
-
-def max_log_change(frame_a: np.ndarray, frame_b: np.ndarray, *,
-                   config: DVSConfig | None = None) -> float:
-    """Largest per-pixel change of lin-log intensity between two frames, ln units.
-
-    This is ESIM's adaptive-sampling test. A recorder that has accepted ``frame_a`` at
-    ``t`` and rendered a candidate ``frame_b`` at ``t + dt`` accepts it if
-    ``max_log_change(frame_a, frame_b) <= MAX_LOG_CHANGE``; otherwise it halves ``dt`` and
-    renders again, until the bound holds or ``dt`` reaches its minimum (then it accepts
-    anyway). After accepting it may grow ``dt`` again (e.g. double it, or take
-    :func:`next_step_us`), never beyond its maximum. The change is measured before the
-    low-pass filter, which only makes it smaller, so the bound is conservative.
-
-    Parameters
-    ----------
-    frame_a, frame_b : ndarray
-        Two frames of the same shape, in any form :class:`DVSEmulator` accepts.
-    config : DVSConfig, optional
-        Only ``lin_log_dn`` is used.
-
-    Returns
-    -------
-    change : float
-        ``max |log_intensity(frame_b) - log_intensity(frame_a)|`` (0.0 for empty frames).
-
-    Examples
-    --------
-    >>> a = np.full((2, 3), 0.5)
-    >>> b = a.copy(); b[1, 2] = 0.5 * np.exp(-0.3)
-    >>> round(max_log_change(a, b), 12)
-    0.3
-    >>> max_log_change(a, b) > MAX_LOG_CHANGE   # too big a step: render one in between
-    True
-    """
-    cfg = DVSConfig() if config is None else config
-    a = _frame_to_dn(frame_a, None, None, "max_log_change(frame_a)")
-    h, w = a.shape
-    b = _frame_to_dn(frame_b, w, h, "max_log_change(frame_b)")
-    if a.size == 0:
-        return 0.0
-    knee = float(cfg.lin_log_dn)
-    return float(np.max(np.abs(_lin_log(b, knee) - _lin_log(a, knee))))
-
-
-def next_step_us(change: float, dt_us: int, *, max_change: float = MAX_LOG_CHANGE,
-                 min_dt_us: int = 500, max_dt_us: int = 10_000) -> int:
-    """ESIM's step rule: the next frame interval that keeps the log change near the bound.
-
-    With ``change`` the :func:`max_log_change` over the last step of ``dt_us``, the largest
-    rate of change is ``change / dt_us``, and the step that would change the log intensity
-    by ``max_change`` is ``max_change / rate``; it is clipped to ``[min_dt_us, max_dt_us]``.
-
-    Examples
-    --------
-    >>> next_step_us(0.05, 2000)      # half the bound used: double the step
-    4000
-    >>> next_step_us(0.4, 2000)       # four times too much: a quarter of the step
-    500
-    >>> next_step_us(0.0, 2000)       # nothing moves: the longest step
-    10000
-    """
-    if not (min_dt_us >= 1 and max_dt_us >= min_dt_us and dt_us >= 1):
-        raise EventkitError(
-            f"next_step_us: need 1 <= min_dt_us <= max_dt_us and dt_us >= 1, got "
-            f"min_dt_us={min_dt_us}, max_dt_us={max_dt_us}, dt_us={dt_us}"
-        )
-    if not change > 0.0:
-        return int(max_dt_us)
-    step = max_change * dt_us / change
-    return int(min(max(math.floor(step), min_dt_us), max_dt_us))
-
-
-def _check_time(t_us, where: str) -> int:
-    if isinstance(t_us, bool) or not isinstance(t_us, (int, np.integer)):
-        raise EventkitError(
-            f"{where}: t_us must be an integer number of microseconds, got {t_us!r}; "
-            "convert seconds with int(round(t_s * 1e6))"
-        )
-    t = int(t_us)
-    if not -(2**62) <= t <= 2**62:
-        raise EventkitError(f"{where}: t_us={t} is outside the int64 range used for time")
-    return t
-
-
-# --- the per-pixel loop ---------------------------------------------------------------------
-
-
-@numba.njit(cache=True, nogil=True)
-def _pixel_events_kernel(l0, l1, delta, blind, theta_on, theta_off, leak, t0, dt_us,
-                         refractory_us, shot_pix, shot_t, shot_p):
-    """Events of every pixel between two frames (the model in the module docstring).
-
-    Flat arrays over the pixels (row-major): ``l0``, ``l1`` the low-passed log intensity at
-    ``t0`` and ``t0 + dt_us``; ``delta`` (D at ``t0``, updated to D at ``t1``) and ``blind``
-    (refractory end, absolute µs, updated) are state; ``leak`` is the reference's drift,
-    ln units per µs. Shot noise: ``shot_pix`` sorted, ``shot_t`` (µs after ``t0``, in
-    ``(0, dt_us]``) ascending within a pixel, ``shot_p``.
-
-    Inside the interval times are floats relative to ``t0`` and D is linear in time.
-    Whether the pixel fires is decided from D's value at the end of the interval, then the
-    crossing time is solved on the line and clipped into ``[tc, dt]``. A pixel released
-    from its refractory period with ``|D|`` already past a threshold fires at the release
-    time. An event's output time is its time rounded to the nearest µs and clipped to
-    ``[1, dt_us]`` (so ``t0 < t <= t1``). A shot-noise event earlier than the next crossing
-    goes first; a crossing wins a tie.
-
-    Returns ``(t, pixel, p)``: pixel-major, in time order within a pixel.
-    """
-    n = l0.shape[0]
-    dt = np.float64(dt_us)
-    t0f = np.float64(t0)
-    refr = np.float64(refractory_us)
-    nshot = shot_pix.shape[0]
-    cap = 1024
-    out_t = np.empty(cap, np.int64)
-    out_pix = np.empty(cap, np.int64)
-    out_p = np.empty(cap, np.uint8)
-    k = 0
-    j = 0
-    for i in range(n):
-        th_on = theta_on[i]
-        th_off = theta_off[i]
-        lk = leak[i]
-        dl = l1[i] - l0[i]
-        a = dl / dt + lk
-        d = delta[i]
-        tc = 0.0  # D = d at time tc
-        fresh = True  # tc = 0 and d is still the value carried over from t0
-        bu = blind[i] - t0f
-        while True:
-            if bu > tc:  # refractory: D follows the input, nothing fires before bu
-                if bu > dt:
-                    d = d + (dl + lk * dt) if fresh else d + a * (dt - tc)
-                    break
-                d = d + a * (bu - tc)
-                tc = bu
-                fresh = False
-            while j < nshot and shot_pix[j] == i and shot_t[j] < tc:
-                j += 1  # shot noise during the refractory period is dropped
-            ts = np.inf
-            if j < nshot and shot_pix[j] == i:
-                ts = shot_t[j]
-            tx = np.inf
-            px = np.uint8(0)
-            d_end = d
-            if d >= th_on:  # only just released from the refractory period
-                tx = tc
-                px = np.uint8(1)
-            elif d <= -th_off:
-                tx = tc
-            else:
-                d_end = d + (dl + lk * dt) if fresh else d + a * (dt - tc)
-                if d_end >= th_on:
-                    px = np.uint8(1)
-                    tx = tc + (th_on - d) / a if a > 0.0 else dt
-                elif d_end <= -th_off:
-                    tx = tc + (-th_off - d) / a if a < 0.0 else dt
-                if tx != np.inf:
-                    if tx > dt:
-                        tx = dt
-                    if tx < tc:
-                        tx = tc
-            if ts < tx:
-                te = ts
-                p = shot_p[j]
-                j += 1
-            elif tx != np.inf:
-                te = tx
-                p = px
-            else:
-                d = d_end
-                break
-            if k == cap:
-                cap *= 2
-                nt = np.empty(cap, np.int64)
-                npx = np.empty(cap, np.int64)
-                npp = np.empty(cap, np.uint8)
-                nt[:k] = out_t[:k]
-                npx[:k] = out_pix[:k]
-                npp[:k] = out_p[:k]
-                out_t = nt
-                out_pix = npx
-                out_p = npp
-            r = math.floor(te + 0.5)
-            if r < 1.0:
-                r = 1.0
-            if r > dt:
-                r = dt
-            out_t[k] = t0 + np.int64(r)
-            out_pix[k] = i
-            out_p[k] = p
-            k += 1
-            d = 0.0  # the reference is the log intensity at the event
-            tc = te
-            fresh = False
-            if refr > 0.0:
-                bu = te + refr
-                blind[i] = t0f + bu
-        delta[i] = d
-        while j < nshot and shot_pix[j] == i:
-            j += 1
-    return out_t[:k], out_pix[:k], out_p[:k]
-
-
-def _pixel_events_python(l0, l1, delta, blind, theta_on, theta_off, leak, t0, dt_us,
-                         refractory_us, shot_pix, shot_t, shot_p):
-    """Plain-Python reference of :func:`_pixel_events_kernel`: same contract, same output.
-
-    One pixel at a time, one event at a time, with Python floats and lists. ``D(t)`` is a
-    line through ``(now, d)``; the pixel's next event is the earliest of: its release from
-    the refractory period if ``|D|`` is past a threshold then, its next threshold crossing,
-    its next shot-noise event. After it ``D = 0`` and the refractory period starts.
-    """
-    dt = float(dt_us)
-    t0f = float(t0)
-    refr = float(refractory_us)
-    shots: dict[int, list[tuple[float, int]]] = {}
-    for q, ts, ps in zip(shot_pix.tolist(), shot_t.tolist(), shot_p.tolist(), strict=True):
-        shots.setdefault(q, []).append((ts, ps))
-    events: list[tuple[int, int, int]] = []
-    for i, (a0, a1, d, b, on, off, lk) in enumerate(zip(
-            l0.tolist(), l1.tolist(), delta.tolist(), blind.tolist(), theta_on.tolist(),
-            theta_off.tolist(), leak.tolist(), strict=True)):
-        change = a1 - a0
-        slope = change / dt + lk
-        pending = list(shots.get(i, []))
-        now = 0.0  # D(now) = d
-        carried = True  # now = 0 and d is the value carried over from t0
-
-        def at_end(d, now, carried, change=change, slope=slope, lk=lk):
-            # D at the end of the interval, if nothing happens before
-            return d + (change + lk * dt) if carried else d + slope * (dt - now)
-
-        release = b - t0f
-        while True:
-            if release > now:  # refractory
-                if release > dt:
-                    d = at_end(d, now, carried)
-                    break
-                d, now, carried = d + slope * (release - now), release, False
-            pending = [s for s in pending if s[0] >= now]  # noise while refractory is lost
-            if d >= on or d <= -off:
-                crossing = (now, 1 if d >= on else 0)
-            else:
-                crossing = None
-                d_end = at_end(d, now, carried)
-                if d_end >= on:
-                    tx = now + (on - d) / slope if slope > 0.0 else dt
-                    crossing = (max(min(tx, dt), now), 1)
-                elif d_end <= -off:
-                    tx = now + (-off - d) / slope if slope < 0.0 else dt
-                    crossing = (max(min(tx, dt), now), 0)
-            if pending and (crossing is None or pending[0][0] < crossing[0]):
-                when, pol = pending.pop(0)
-            elif crossing is not None:
-                when, pol = crossing
-            else:
-                d = d_end
-                break
-            r = min(max(math.floor(when + 0.5), 1), dt_us)
-            events.append((t0 + r, i, pol))
-            d, now, carried = 0.0, when, False
-            if refr > 0.0:
-                release = when + refr
-                blind[i] = t0f + release
-        delta[i] = d
-    out_t = np.array([e[0] for e in events], dtype=np.int64)
-    out_pix = np.array([e[1] for e in events], dtype=np.int64)
-    out_p = np.array([e[2] for e in events], dtype=np.uint8)
-    return out_t, out_pix, out_p
 
 
 # Empty and never written to; left writeable so that numba compiles one signature only.
@@ -746,6 +243,7 @@ class DVSEmulator:
             theta_on=on, theta_off=off, leak_rate_hz=leak, delta=delta,
             blind_until=np.full(shape, -np.inf), rng=rng,
         )
+        self._input_log = None
         if first_frame is not None or t_us is not None:
             if first_frame is None or t_us is None:
                 raise EventkitError("DVSEmulator.reset: pass both first_frame and t_us, or "
@@ -781,6 +279,7 @@ class DVSEmulator:
         cfg = self.config
         st = self.state
         x = _lin_log(dn, float(cfg.lin_log_dn))
+        self._input_log = x
         if st.t_prev is None:
             st.log_intensity = x
             st.t_prev = t
@@ -818,6 +317,34 @@ class DVSEmulator:
         st.n_frames += 1
         st.n_events += int(ev_t.shape[0])
         return self._pack(ev_t, ev_pix, ev_p)
+
+    @property
+    def input_log_intensity(self) -> np.ndarray | None:
+        """(H, W) read-only float64: the lin-log intensity of the last frame processed, before
+        the low-pass (:func:`log_intensity` of it, computed anyway; the recorder's frame clock
+        uses it). None before the first frame."""
+        if self._input_log is None:
+            return None
+        view = self._input_log.view()
+        view.flags.writeable = False
+        return view
+
+    def snapshot(self) -> tuple:
+        """The state now, cheaply, to :meth:`restore` later (a frame processed after it is
+        then undone): copies of what :meth:`process` changes in place, the rest by
+        reference."""
+        st = self.state
+        return (st.delta.copy(), st.blind_until.copy(), st.log_intensity,
+                copy.deepcopy(st.rng.bit_generator.state), st.t_prev, st.n_frames,
+                st.n_events, self._input_log)
+
+    def restore(self, snap: tuple) -> None:
+        """Return to a :meth:`snapshot` (of this emulator; the snapshot stays usable)."""
+        st = self.state
+        delta, blind, st.log_intensity, rng, st.t_prev, st.n_frames, st.n_events, \
+            self._input_log = snap
+        st.delta, st.blind_until = delta.copy(), blind.copy()
+        st.rng.bit_generator.state = copy.deepcopy(rng)
 
     def finish(self) -> np.ndarray:
         """End of the stream: a frame's events are complete when it is processed, so none."""

@@ -11,80 +11,37 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import signal
 import time
+import warnings
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from eventkit._version import __version__
-from eventkit.config import apply_overrides, check_numbers, parse_set, to_jsonable
-from eventkit.errors import ConfigError
-from eventkit.perception import GROUP_DTYPES, Perception, default_configs
+from eventkit.config import to_jsonable
+from eventkit.perception import GROUP_DTYPES, Perception
 from eventkit.recording import RecordingWriter
 from recorders.calibration import calibrate
-from recorders.dvs import DVSConfig, DVSEmulator, log_intensity, next_step_us
+from recorders.dvs import DVSEmulator
+from recorders.framesource import FrameClock, LocalFrames, WorkerError, WorkerFrames
 from recorders.headangle import HeadAngle
-from recorders.physics import SimConfig, SnakeSim
+from recorders.physics import SnakeSim
+from recorders.record_config import (  # noqa: F401  (re-exported: recorders.loop's API)
+    CALIBRATED,
+    RecordConfig,
+    apply_calibration,
+    resolve_configs,
+)
 from recorders.render import make_renderer
-from recorders.scenes import SCENE_NAMES, make_scene
+from recorders.scenes import make_scene
 
 OUTCOMES = ("reached", "timeout", "failed")
-
-
-@dataclass(frozen=True, kw_only=True)
-class RecordConfig:
-    """What ``eventkit record`` records."""
-
-    scene: str = "paper-case2"
-    """Scene name (``paper-case1``, ``paper-case2``, ``random``)."""
-    seed: int = 0
-    """Seed of the scene (``random``), the DVS noise and the simulation."""
-    duration_s: float = 120.0
-    """Time limit, simulated s."""
-    dvs: str = "clean"
-    """DVS emulator preset: ``clean`` or ``realistic``."""
-    renderer: str = "auto"
-    """``auto`` (EGL, falling back to ray casting), ``egl`` or ``raycast``."""
-    max_frame_us: int = 10_000
-    """Longest interval between rendered frames, µs (ours: 100 frames/s at least)."""
-    max_log_change: float = 0.1
-    """Adaptive sampling bound on the per-pixel log-intensity change between frames (ESIM;
-    half the DVS threshold), taken at the ``change_percentile`` of the pixels."""
-    change_percentile: float = 99.0
-    """Percentile of the pixels' |Δ log I| that the bound applies to (ours: without
-    anti-aliasing an edge pixel flips by ~2.4 in log intensity when the edge moves a fraction
-    of a pixel, so ESIM's maximum would pin the frame rate at 500 Hz; the 99th percentile
-    follows the image's motion, measured in docs/simulator.md)."""
-    reach_distance_m: float = 0.25
-    """The pole counts as reached when the camera is this close to its axis, m (ours)."""
-    ground_truth_every: int = 5
-    """Ground truth is logged every this many control ticks (10 ms)."""
-    calibration_s: float = 40.0
-    """Length of the straight calibration run for the head-motion model, s."""
-    event_flush_us: int = 100_000
-    """Events are written to the file in blocks of this much simulated time, µs."""
-
-    def __post_init__(self) -> None:
-        if self.scene not in SCENE_NAMES:
-            raise ConfigError(f"--scene {self.scene}: choose one of {', '.join(SCENE_NAMES)}")
-        if self.dvs not in ("clean", "realistic"):
-            raise ConfigError(f"--dvs {self.dvs}: choose clean or realistic")
-        if not 0 < self.duration_s < math.inf:
-            raise ConfigError(f"--duration {self.duration_s}: must be a positive number of "
-                              "seconds")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError(f"--seed {self.seed}: must be an integer >= 0")
-        # Checked here, before the output exists (a bad value used to fail mid-run).
-        check_numbers("record", self, ("max_frame_us", "max_log_change", "calibration_s",
-                                       "event_flush_us", "ground_truth_every"), strict=True)
-        check_numbers("record", self, ("reach_distance_m", "change_percentile"))
-        if self.change_percentile > 100:
-            raise ConfigError(f"record.change_percentile={self.change_percentile}: must be "
-                              "at most 100")
 
 
 @dataclass
@@ -97,6 +54,10 @@ class Timers:
     perception: float = 0.0
     io: float = 0.0
     frames: int = 0
+    wait: float = 0.0
+    """Waiting for the render process (0 without one), s."""
+    rollbacks: int = 0
+    """Times the simulation stepped ahead under a command perception then changed."""
 
 
 @dataclass(frozen=True)
@@ -123,16 +84,6 @@ class Interrupted(KeyboardInterrupt):
     """SIGTERM, turned into the same path as Ctrl-C."""
 
 
-def resolve_configs(config: RecordConfig, sets=()) -> dict[str, Any]:
-    """Every configuration of a recording: record, sim, dvs and the perception stages."""
-    configs = default_configs() | {
-        "record": config,
-        "sim": SimConfig(),
-        "dvs": DVSConfig.preset(config.dvs),
-    }
-    return apply_overrides(configs, sets)
-
-
 _COLUMN_DTYPES = {"t": np.int64, "joint_pos": np.float32, "joint_target": np.float32,
                   "head_angle": np.float64, "command": np.int8, "camera_pos": np.float64,
                   "camera_quat": np.float64, "body_pos": np.float32,
@@ -143,95 +94,270 @@ _COLUMN_DTYPES = {"t": np.int64, "joint_pos": np.float32, "joint_target": np.flo
 _HEAD_DTYPE = np.dtype([("t", "<i8"), ("a", "<f8")])
 
 
-class ClosedLoop:
-    """The running loop; :meth:`run` drives it to an outcome, writing into ``writer``."""
+class _Ahead(NamedTuple):
+    """A tick stepped ahead of perception, with the state after it."""
 
-    def __init__(self, configs: dict[str, Any], writer: RecordingWriter | None):
+    t_us: int
+    rec: _TickRecord
+    snap: Any
+    """:class:`recorders.physics.SimSnapshot` after the tick (None if stepping failed)."""
+
+
+class _TickRecord(NamedTuple):
+    """A stepped tick, to be logged once its command is final."""
+
+    tick: Any
+    gt: Any
+    """The pole's ground truth at the tick (every ``ground_truth_every`` ticks), or None."""
+    body_pos: Any
+    error: BaseException | None
+    """What stepping raised (the tick is then missing), raised when it would be logged."""
+
+
+LOOKAHEAD_FRAMES = 3
+"""With a render process, the simulation steps ahead of perception by this many of the
+longest frame intervals (ours: 30 ms, three frames or more, so the worker seldom waits for
+a state; a command change then redoes at most 15 ticks)."""
+
+
+def default_workers() -> int:
+    """2 (render in a second process) on a machine with at least two CPUs, else 1 (also in
+    a daemonic process, a pool's worker, which may not start children)."""
+    import multiprocessing
+
+    if multiprocessing.current_process().daemon:
+        return 1
+    return 2 if (os.cpu_count() or 1) >= 2 else 1
+
+
+class ClosedLoop:
+    """The running loop; :meth:`run` drives it to an outcome, writing into ``writer``.
+
+    ``workers``: 2 renders in a second process (:class:`recorders.framesource.WorkerFrames`),
+    1 in this one; None picks 2 where the machine has at least two CPUs. The recording is
+    the same either way, bit for bit (tested).
+    """
+
+    def __init__(self, configs: dict[str, Any], writer: RecordingWriter | None, *,
+                 workers: int | None = None):
         rc: RecordConfig = configs["record"]
         self.configs, self.writer, self.rc = configs, writer, rc
         self.scene = make_scene(rc.scene, rng=rc.seed)
         self.sim = SnakeSim(self.scene, configs["sim"], rng=rc.seed)
-        self.renderer = make_renderer(self.sim.model, rc.renderer)
-        self.dvs = DVSEmulator(configs["dvs"], rng=np.random.default_rng(rc.seed + 1))
+        clock = dict(tick_us=self.sim.config.tick_us, max_frame_us=rc.max_frame_us,
+                     max_log_change=rc.max_log_change, change_percentile=rc.change_percentile)
         self.perception = Perception(configs)
         self.head = HeadAngle(period_s=1.0 / configs["sim"].cpg.frequency_hz)
+        self.workers = default_workers() if workers is None else int(workers)
+        dvs = dict(config=configs["dvs"], rng=np.random.default_rng(rc.seed + 1))
+        self.renderer = self.dvs = None
+        if self.workers >= 2:
+            try:
+                self.frames = WorkerFrames(self.sim.model, rc.renderer, dvs, clock)
+            except (OSError, WorkerError) as e:
+                if workers is not None:
+                    raise
+                warnings.warn(f"record: no render process ({e}); rendering in this one",
+                              RuntimeWarning, stacklevel=2)
+                self.workers = 1
+        if self.workers < 2:
+            self.renderer = make_renderer(self.sim.model, rc.renderer)
+            self.dvs = DVSEmulator(**dvs)
+            self.frames = LocalFrames(self.renderer, self.dvs, FrameClock(**clock))
         self.timers = Timers()
         self.command = 0
         self.n_events = 0
+        self.t_us = 0
+        """Time of the last tick logged, µs (the simulation may have stepped ahead)."""
+        self._epoch = 0
         self._pending_events: list[np.ndarray] = []
+        self._pending_online: dict[str, list[np.ndarray]] = {}
         self._pending_head: list[tuple[int, float]] = []
         self._robot: dict[str, list] = {"t": [], "joint_pos": [], "joint_target": [],
                                        "head_angle": [], "command": []}
         self._truth: dict[str, list] = {k: [] for k in (
             "t", "camera_pos", "camera_quat", "body_pos", "pole_depth", "pole_distance",
             "pole_width_px", "pole_offset_px")}
-        self._prev_frame: np.ndarray | None = None
-        self._prev_frame_t = 0
-        self._next_frame_t = 0
         self._last_flush_t = 0
+        self._last_tick = None
         self.last_distance = math.nan
         """Camera-to-pole distance at the last ground-truth sample, m."""
 
+    def close(self) -> None:
+        """Stop the render process (or free the renderer)."""
+        self.frames.close()
+
     def run(self, on_progress: Callable[[int, int], None] | None = None) -> tuple[str, str]:
-        """Step until an outcome; returns ``(outcome, reason)``."""
-        rc = self.rc
-        tick_us = self.sim.config.tick_us
-        end_us = int(round(rc.duration_s * 1e6))
-        self._frame(0)
+        """Step until an outcome; returns ``(outcome, reason)``.
+
+        The order is the sequential loop's, tick by tick: step under the command in force,
+        log the tick, and at a frame tick render, emulate, perceive (which may change the
+        command), then check the outcome and flush. With a render process the simulation
+        runs ahead of perception (see :meth:`_run_ahead`); the recording is the same.
+        """
+        end_us = int(round(self.rc.duration_s * 1e6))
+        if self.frames.is_async:
+            return self._run_ahead(on_progress, end_us)
+        return self._run_in_step(on_progress, end_us)
+
+    def _run_in_step(self, on_progress, end_us: int) -> tuple[str, str]:
+        """Render here: frame, perceive, then step to the next frame under the new command."""
+        sim, frames = self.sim, self.frames
+        frames.submit(self._epoch, 0, 0, sim.physics.data)
+        index = 0
         while True:
-            start = time.perf_counter()
-            tick = self.sim.step(self.command)
+            res = self._collect()
+            self._frame_events(res)
+            if index > 0:
+                done = self._after_tick(res.t_us, end_us, on_progress, self._last_tick)
+                if done is not None:
+                    return done
+            next_t = res.next_t_us
+            ticks = []
+            while sim.t_us < min(next_t, end_us):
+                ticks.append(self._step())
+                if ticks[-1].error is not None:
+                    break
+            if next_t <= end_us and ticks[-1].error is None:
+                frames.submit(self._epoch, index + 1, next_t, sim.physics.data)
+            for rec in ticks:
+                self._commit(rec)
+                if rec.tick.t_us != next_t:
+                    done = self._after_tick(rec.tick.t_us, end_us, on_progress, rec.tick)
+                    if done is not None:
+                        return done
+            index += 1
+
+    def _run_ahead(self, on_progress, end_us: int) -> tuple[str, str]:
+        """Render in the worker while this process perceives and steps ahead.
+
+        The simulation steps ahead of the last frame perceived by ``LOOKAHEAD_FRAMES``
+        longest frame intervals, under the current command, publishing every tick's state to
+        the worker, which renders and emulates the frames its clock picks as soon as their
+        states arrive. Each tick keeps a snapshot of the state after it. If perceiving a
+        frame changes the command, the ticks after that frame are undone
+        (:meth:`SnakeSim.restore`) and stepped again in a new epoch, and the worker makes
+        the frames after it again. Ticks are logged only once the frames before them are
+        perceived, so their command is final.
+        """
+        sim, frames = self.sim, self.frames
+        tick_us = sim.config.tick_us
+        reach = LOOKAHEAD_FRAMES * (self.rc.max_frame_us // tick_us) * tick_us
+        ahead: deque[_Ahead] = deque()
+        pool: list = []
+        base = sim.snapshot()  # the state after the last frame tick logged
+        frames.publish(self._epoch, sim.t_us, sim.kinematics_qpos)
+        self._step_ahead(ahead, pool, min(reach, end_us))
+        index = 0
+        while True:
+            res = self._collect()
+            next_t = res.next_t_us
+            command = self.command  # what the ticks ahead were stepped under
+            self._frame_events(res)
+            if index > 0:
+                done = self._after_tick(res.t_us, end_us, on_progress, self._last_tick)
+                if done is not None:
+                    return done
+            if self.command != command:  # undo the ticks after this frame, step again
+                sim.restore(base)
+                pool.extend(a.snap for a in ahead if a.snap is not None)
+                ahead.clear()
+                self._epoch += 1
+                self.timers.rollbacks += 1
+                frames.rewind(self._epoch, index + 1)
+            self._step_ahead(ahead, pool, min(next_t, end_us))
+            while ahead and ahead[0].t_us <= next_t:
+                a = ahead.popleft()
+                self._commit(a.rec)  # raises what stepping raised, if it did
+                if a.t_us == next_t:
+                    pool.append(base)
+                    base = a.snap
+                    break
+                pool.append(a.snap)
+                done = self._after_tick(a.t_us, end_us, on_progress, a.rec.tick)
+                if done is not None:
+                    return done
+            self._step_ahead(ahead, pool, min(next_t + reach, end_us))
+            index += 1
+
+    # --- ticks ------------------------------------------------------------------------------
+    def _step(self) -> _TickRecord:
+        """One tick under the current command, not yet logged."""
+        sim = self.sim
+        start = time.perf_counter()
+        try:
+            tick = sim.step(self.command)
+        except Exception as e:  # raised when (if) that tick is logged
+            return _TickRecord(None, None, None, e)
+        finally:
             self.timers.physics += time.perf_counter() - start
-            theta = self.head.update(tick.head_yaw, tick_us * 1e-6)
-            self._log_tick(tick, theta)
-            if tick.t_us >= self._next_frame_t:
-                self._frame(tick.t_us)
-            outcome = self._outcome(tick)
-            if outcome is not None or tick.t_us >= end_us:
-                self.flush()
-                return outcome or ("timeout", "time limit")
-            if tick.t_us - self._last_flush_t >= rc.event_flush_us:
-                self.flush()
-                if on_progress is not None:
-                    on_progress(tick.t_us, self.n_events)
+        gt = body = None
+        if sim.state.tick % self.rc.ground_truth_every == 0:
+            gt, body = sim.ground_truth, sim.body_pos
+        return _TickRecord(tick, gt, body, None)
+
+    def _step_ahead(self, ahead: deque, pool: list, t_us: int) -> None:
+        """Step up to ``t_us``, publishing each tick and keeping it, with a snapshot of the
+        state after it, in ``ahead``."""
+        sim = self.sim
+        if ahead and ahead[-1].rec.error is not None:
+            return
+        while sim.t_us < t_us:
+            rec = self._step()
+            if rec.error is not None:  # the tick that failed
+                ahead.append(_Ahead(sim.t_us + sim.config.tick_us, rec, None))
+                return
+            self.frames.publish(self._epoch, sim.t_us, sim.kinematics_qpos)
+            ahead.append(_Ahead(sim.t_us, rec, sim.snapshot_into(pool.pop() if pool else None)))
+
+    def _commit(self, rec: _TickRecord) -> None:
+        if rec.error is not None:
+            raise rec.error
+        tick = rec.tick
+        theta = self.head.update(tick.head_yaw, self.sim.config.tick_us * 1e-6)
+        self._log_tick(tick, theta, rec)
+        self.t_us = tick.t_us
+        self._last_tick = tick
+
+    def _after_tick(self, t_us: int, end_us: int, on_progress, tick) -> tuple[str, str] | None:
+        """The checks after a logged tick (and its frame): outcome, time limit, flush."""
+        outcome = self._outcome(tick)
+        if outcome is not None or t_us >= end_us:
+            self.flush()
+            return outcome or ("timeout", "time limit")
+        if t_us - self._last_flush_t >= self.rc.event_flush_us:
+            self.flush()
+            if on_progress is not None:
+                on_progress(t_us, self.n_events)
+        return None
 
     # --- one frame ------------------------------------------------------------------------
-    def _frame(self, t_us: int) -> None:
+    def _collect(self):
         start = time.perf_counter()
-        frame = self.renderer.render(self.sim.physics.data)
-        mid = time.perf_counter()
-        events = self.dvs.process(frame, t_us)
-        end = time.perf_counter()
-        self.timers.render += mid - start
+        res = self.frames.result(self._epoch)
+        self.timers.wait += time.perf_counter() - start
+        return res
+
+    def _frame_events(self, res) -> None:
+        """Perceive a frame's events."""
+        events = res.events
+        self.timers.render += res.render_s
         self.timers.frames += 1
-        self.timers.emulate += end - mid
-        self._schedule_next(frame, t_us)
+        self.timers.emulate += res.emulate_s
         self._pending_events.append(events)
         self.n_events += len(events)
-        self._perceive(events, t_us)
-
-    def _schedule_next(self, frame: np.ndarray, t_us: int) -> None:
-        tick_us = self.sim.config.tick_us
-        log_frame = log_intensity(frame)
-        if self._prev_frame is None:
-            dt = tick_us
-        else:
-            diff = np.abs(log_frame - self._prev_frame).ravel()
-            change = float(np.percentile(diff, self.rc.change_percentile))
-            dt = next_step_us(change, max(t_us - self._prev_frame_t, tick_us),
-                              max_change=self.rc.max_log_change, min_dt_us=tick_us,
-                              max_dt_us=self.rc.max_frame_us)
-        self._prev_frame, self._prev_frame_t = log_frame, t_us
-        self._next_frame_t = t_us + max(tick_us, dt // tick_us * tick_us)
+        self._perceive(events, res.t_us)
 
     def _head_samples(self) -> np.ndarray:
         """Head-angle samples since the last frame and the one before (what control needs)."""
         return np.array(self._pending_head[-64:], dtype=_HEAD_DTYPE)
 
     def _write_online(self, out: dict[str, np.ndarray]) -> None:
+        """Keep the stages' new rows for the next :meth:`flush` (one block per group then:
+        the writer's cost is per block, not per row)."""
         for group, rows in out.items():
-            self.writer.append_group(f"online/{group}",
-                                     **{k: rows[k] for k in rows.dtype.names})
+            if len(rows):
+                self._pending_online.setdefault(group, []).append(rows)
 
     def _perceive(self, events: np.ndarray, t_us: int) -> None:
         start = time.perf_counter()
@@ -246,7 +372,7 @@ class ClosedLoop:
         self._write_online(out)
 
     # --- logging ----------------------------------------------------------------------------
-    def _log_tick(self, tick, theta: float) -> None:
+    def _log_tick(self, tick, theta: float, rec: _TickRecord) -> None:
         self._pending_head.append((tick.t_us, theta))
         r = self._robot
         r["t"].append(tick.t_us)
@@ -254,13 +380,13 @@ class ClosedLoop:
         r["joint_target"].append(tick.joint_target)
         r["head_angle"].append(theta)
         r["command"].append(tick.command)
-        if self.sim.state.tick % self.rc.ground_truth_every == 0:
-            gt = self.sim.ground_truth
+        if rec.gt is not None:
+            gt = rec.gt
             g = self._truth
             g["t"].append(tick.t_us)
             g["camera_pos"].append(tick.camera_pos)
             g["camera_quat"].append(tick.camera_quat)
-            g["body_pos"].append(self.sim.body_pos)
+            g["body_pos"].append(rec.body_pos)
             g["pole_depth"].append(gt.depth)
             g["pole_distance"].append(gt.distance)
             g["pole_width_px"].append(gt.width_px)
@@ -273,20 +399,25 @@ class ClosedLoop:
         if self._pending_events:
             self.writer.append(np.concatenate(self._pending_events))
             self._pending_events = []
+        for group, parts in self._pending_online.items():
+            rows = np.concatenate(parts)
+            self.writer.append_group(f"online/{group}",
+                                     **{k: rows[k] for k in rows.dtype.names})
+        self._pending_online = {}
         for group, cols in (("robot", self._robot), ("ground_truth", self._truth)):
             if cols["t"]:
                 self.writer.append_group(group, **{k: np.asarray(v, _COLUMN_DTYPES[k])
                                                    for k, v in cols.items()})
                 for v in cols.values():
                     v.clear()
-        self._last_flush_t = self.sim.t_us
+        self._last_flush_t = self.t_us
         self.timers.io += time.perf_counter() - start
 
     def _outcome(self, tick) -> tuple[str, str] | None:
         if self.last_distance <= self.rc.reach_distance_m:  # False while NaN
             return "reached", ""
         pos = tick.camera_pos
-        if not np.all(np.isfinite(pos)):
+        if not np.isfinite(pos).all():
             return "failed", "simulation diverged"
         if pos[2] > 0.5 or pos[2] < -0.05:
             return "failed", f"the head left the floor (z = {pos[2]:.3f} m)"
@@ -297,37 +428,7 @@ class ClosedLoop:
         head = self._head_samples()
         self._write_online(self.perception.finish(head_t_us=head["t"],
                                                   head_angle_rad=head["a"]))
-
-
-CALIBRATED = {"control.model_a": "model_a", "control.model_b": "model_b",
-              "control.model_c": "model_c", "control.model_lag_s": "model_lag_s",
-              "control.period_s": "period_s", "control.turn_rate_deg_s": "turn_rate_deg_s",
-              "depth.speed_m_s": "speed_m_s", "depth.period_s": "period_s",
-              "depth.settle_s": "period_s"}
-"""Settings the gait calibration provides: ``section.field`` -> the calibration's key."""
-
-
-def apply_calibration(configs: dict[str, Any], calibration: dict, sets=()) -> dict[str, Any]:
-    """The configs with the calibration's values, except where ``--set`` named the field.
-
-    Examples
-    --------
-    >>> from eventkit.perception import default_configs
-    >>> cal = {"model_a": 0.1, "model_b": 0.0, "model_c": -0.3, "model_lag_s": 0.78,
-    ...        "speed_m_s": 0.0395}
-    >>> out = apply_calibration(default_configs(), cal, ["control.model_a=-0.124"])
-    >>> out["control"].model_a, out["control"].model_c, out["depth"].speed_m_s
-    (-0.124, -0.3, 0.0395)
-    """
-    explicit = {".".join(parse_set(item)[:2]) for item in sets}
-    out = dict(configs)
-    for key, name in CALIBRATED.items():
-        section, field_name = key.split(".")
-        if key in explicit or name not in calibration or section not in out:
-            continue
-        out[section] = dataclasses.replace(out[section],
-                                           **{field_name: float(calibration[name])})
-    return out
+        self.flush()
 
 
 def _sigterm(signum, frame):
@@ -335,26 +436,32 @@ def _sigterm(signum, frame):
 
 
 def record(config: RecordConfig, out, *, sets=(), force: bool = False,
-           progress: bool | None = None) -> RecordResult:
+           progress: bool | None = None, workers: int | None = None) -> RecordResult:
     """Record one closed-loop run into ``out`` (schema 1) and say how it ended.
 
     Ctrl-C and SIGTERM stop the run and keep the file under ``out`` with ``complete=False``
     (before the run starts they leave nothing); any error leaves nothing; a SIGKILL leaves
-    ``out.partial``, readable up to its last flush (≤ 1 s lost).
+    ``out.partial``, readable up to its last flush (≤ 1 s lost). ``workers``: 2 renders in
+    a second process, 1 in this one, None (default) picks 2 on a machine with two CPUs or
+    more (:func:`default_workers`); the file is the same either way.
     """
     configs = resolve_configs(config, sets)
     calibration = calibrate(configs["sim"], duration_s=config.calibration_s)
     configs = apply_calibration(configs, calibration, sets)
-    loop = ClosedLoop(configs, None)  # scene, physics, renderer: if they fail, no file exists
-    loop.writer = writer = RecordingWriter(out, width=128, height=128, source="sim",
-                                           t_offset=0, force=force,
-                                           config=_config_json(configs))
+    # scene, physics, renderer: if they fail, no file exists
+    loop = ClosedLoop(configs, None, workers=workers)
     try:
-        _write_static(writer, loop, calibration)
-        return _run(loop, config, progress)
-    except BaseException:
-        writer.discard()  # a no-op once the file is closed under its name
-        raise
+        loop.writer = writer = RecordingWriter(out, width=128, height=128, source="sim",
+                                               t_offset=0, force=force,
+                                               config=_config_json(configs))
+        try:
+            _write_static(writer, loop, calibration)
+            return _run(loop, config, progress)
+        except BaseException:
+            writer.discard()  # a no-op once the file is closed under its name
+            raise
+    finally:
+        loop.close()
 
 
 def _run(loop: ClosedLoop, config: RecordConfig, progress: bool | None) -> RecordResult:
@@ -388,7 +495,7 @@ def _run(loop: ClosedLoop, config: RecordConfig, progress: bool | None) -> Recor
     writer.set_attrs("/", outcome=outcome, outcome_reason=reason,
                      timers=_json(dataclasses.asdict(loop.timers)))
     path = writer.close(complete=complete)
-    return RecordResult(path, outcome, loop.sim.t_us / 1e6,
+    return RecordResult(path, outcome, loop.t_us / 1e6,
                         float(loop.last_distance), loop.n_events,
                         time.perf_counter() - started, dataclasses.asdict(loop.timers), reason)
 

@@ -181,7 +181,7 @@ class Physics:
     def set_targets(self, targets) -> None:
         """Set the 15 servo targets, rad (clipped to the joint range by MuJoCo)."""
         t = np.asarray(targets, np.float64)
-        if t.shape != (len(JOINT_NAMES),) or not np.all(np.isfinite(t)):
+        if t.shape != (len(JOINT_NAMES),) or not np.isfinite(t).all():
             raise ConfigError(f"physics: targets must be 15 finite angles, got shape {t.shape}")
         self.data.ctrl[:] = t
 
@@ -274,6 +274,22 @@ class Tick:
     """Head yaw at the end, rad."""
 
 
+@dataclass(eq=False)
+class SimSnapshot:
+    """A copy of a :class:`SnakeSim`'s state (:meth:`SnakeSim.snapshot`)."""
+
+    data: object
+    """The ``mujoco.MjData``, copied whole."""
+    cpg: object
+    """The CPG's state (an immutable value)."""
+    stabiliser: object
+    """The head stabiliser's state (an immutable value)."""
+    state: object
+    """The :class:`SimState`."""
+    kinematics_qpos: object = None
+    """:attr:`SnakeSim.kinematics_qpos` (an array never written to, kept by reference)."""
+
+
 @dataclass
 class SimState:
     """Explicit loop state of :class:`SnakeSim` besides MuJoCo's and the CPG's."""
@@ -338,6 +354,7 @@ class SnakeSim:
         self.physics.set_targets(self.cpg.targets())
         self.stabiliser.reset(self.physics.head_yaw)
         self.state = SimState()
+        self._kinematics_qpos = self.physics.data.qpos.copy()
         return self.state
 
     def step(self, command: int = 0) -> Tick:
@@ -348,11 +365,50 @@ class SnakeSim:
         targets = self.stabiliser.apply(targets, ph.joint_pos, ph.head_yaw, cfg.control_dt,
                                         offsets=self.cpg.state.offset, command=int(command))
         ph.set_targets(targets)
-        ph.step(cfg.n_substeps)
+        if cfg.n_substeps > 1:
+            ph.step(cfg.n_substeps - 1)
+        self._kinematics_qpos = ph.data.qpos.copy()
+        ph.step(1)
         self.state = SimState(tick=self.state.tick + 1, command=int(command))
         return Tick(t_us=self.t_us, command=int(command), joint_target=targets,
                     joint_pos=ph.joint_pos, camera_pos=ph.camera_pos,
                     camera_quat=ph.camera_quat, head_yaw=ph.head_yaw)
+
+    @property
+    def kinematics_qpos(self) -> np.ndarray:
+        """(nq,) the joint configuration MuJoCo's position-dependent quantities (body, geom,
+        camera and light poses) are computed at now: the one before the last physics step
+        (``mj_step`` computes them, then integrates). ``mj_kinematics`` and ``mj_camlight``
+        at it give a renderer the same state (a copy)."""
+        return self._kinematics_qpos.copy()
+
+    def snapshot(self) -> SimSnapshot:
+        """The whole simulation state now, to :meth:`restore` later (the MuJoCo data copied
+        whole, derived quantities included, so stepping on from a restored snapshot repeats
+        the original steps bit for bit; the CPG's and stabiliser's states are immutable
+        values, kept by reference)."""
+        data = mujoco.MjData(self.model)
+        mujoco.mj_copyData(data, self.model, self.physics.data)
+        return SimSnapshot(data=data, cpg=self.cpg.state, stabiliser=self.stabiliser.state,
+                           state=self.state, kinematics_qpos=self._kinematics_qpos)
+
+    def restore(self, snap: SimSnapshot, *, keep: bool = True) -> None:
+        """Return to a :meth:`snapshot` (which stays usable unless ``keep=False``)."""
+        mujoco.mj_copyData(self.physics.data, self.model, snap.data)
+        self.cpg.state, self.stabiliser.state, self.state = snap.cpg, snap.stabiliser, snap.state
+        self._kinematics_qpos = snap.kinematics_qpos
+        if not keep:
+            snap.data = None
+
+    def snapshot_into(self, snap: SimSnapshot | None) -> SimSnapshot:
+        """:meth:`snapshot`, reusing ``snap``'s MuJoCo data when given (no allocation)."""
+        if snap is None or snap.data is None:
+            return self.snapshot()
+        mujoco.mj_copyData(snap.data, self.model, self.physics.data)
+        snap.cpg, snap.stabiliser, snap.state = (self.cpg.state, self.stabiliser.state,
+                                                 self.state)
+        snap.kinematics_qpos = self._kinematics_qpos
+        return snap
 
     def run(self, duration_s: float, command: int = 0, *, every: int = 1) -> dict[str, np.ndarray]:
         """Step for ``duration_s`` under one command and return sampled trajectories.

@@ -22,6 +22,7 @@ wins) and survives a backend that fails while ``mujoco`` is imported (no libEGL)
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import warnings
@@ -29,13 +30,14 @@ import warnings
 import numpy as np
 
 from eventkit.errors import EventkitError
-from recorders import snake
+from recorders import _glview, snake
 from recorders.snake import CAMERA_NAME, mujoco  # mujoco: MUJOCO_GL=egl by default
 
 RENDERER_KINDS = ("auto", "egl", "raycast")
 """Values of ``make_renderer(kind=...)``."""
 
 _LUMA = np.array([0.299, 0.587, 0.114])
+_LUMA_DN = _LUMA / 255.0
 
 
 class RendererUnavailableError(EventkitError):
@@ -50,7 +52,20 @@ def _camera_id(model: mujoco.MjModel, camera: str) -> int:
 
 
 class Renderer:
-    """MuJoCo's OpenGL renderer for one camera, grayscale output.
+    """MuJoCo's OpenGL renderer for one camera, grayscale output, drawing only what it sees.
+
+    The frames are those of ``mujoco.Renderer`` (``update_scene`` on the camera, then
+    ``render``), bit for bit (tested), made cheaper in two ways that change no pixel
+    (:mod:`recorders._glview`):
+
+    - **Culling.** The geoms and sites of moving bodies (the snake) are drawn only when one
+      of their bounding spheres may reach into the camera's view frustum: a geom outside the
+      frustum makes no fragment, and the head camera does not see the body behind it.
+    - **The sky.** A skybox of one colour (the scenes' flat sky) is not drawn as MuJoCo's
+      textured cylinder over the whole image; its colour is painted where no geom was drawn.
+      Used where that is exact: no transparent geom or site, no plane seen from behind, no
+      infinite plane (haze), no geom as far as the skybox, no multisampling, and a sky that
+      renders as one colour (measured once, by rendering the sky alone).
 
     Parameters
     ----------
@@ -59,6 +74,9 @@ class Renderer:
         Frame size, px (DVS128: 128 × 128).
     camera : str
         Camera name (the DVS: ``"dvs"``).
+    cull : bool
+        Use the two savings above (default); False draws every geom and the skybox, as
+        ``mujoco.Renderer`` does.
 
     Raises
     ------
@@ -69,31 +87,163 @@ class Renderer:
     kind = "egl"
 
     def __init__(self, model: mujoco.MjModel, width: int = 128, height: int = 128,
-                 camera: str = CAMERA_NAME):
+                 camera: str = CAMERA_NAME, *, cull: bool = True):
         self.model, self.width, self.height, self.camera = model, width, height, camera
+        self.cull = bool(cull)
         self._cam = _camera_id(model, camera)
         if snake.GL_IMPORT_ERROR is not None:  # the backend already failed at import
             raise RendererUnavailableError(_gl_message(snake.GL_IMPORT_ERROR))
+        # A private copy of the model, with its own offscreen buffer size and geom and site
+        # groups (nothing the simulation reads).
+        self._vis = vis = copy.copy(model)
+        vis.vis.global_.offwidth, vis.vis.global_.offheight = width, height
+        self._opt = mujoco.MjvOption()
+        self._moving_geoms, self._geom_r = _glview.regroup(
+            vis.geom_group, vis.geom_bodyid, self._opt.geomgroup, model.geom_rbound)
+        self._moving_sites, self._site_r = _glview.regroup(
+            vis.site_group, vis.site_bodyid, self._opt.sitegroup,
+            np.abs(model.site_size).sum(axis=1))
+        on = np.zeros(6, np.uint8)
+        on[[0, _glview.CULL_GROUP]] = 1
+        self._opt.geomgroup[:] = self._opt.sitegroup[:] = on
+        self._gl = self._ctx = None
         try:
-            self._renderer = mujoco.Renderer(model, height, width)
+            self._gl = mujoco.GLContext(width, height)
+            self._gl.make_current()
+            self._ctx = mujoco.MjrContext(vis, mujoco.mjtFontScale.mjFONTSCALE_100)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
         except Exception as e:  # ImportError, RuntimeError, mujoco.FatalError, OSError...
+            self.close()
             gl = os.environ.get("MUJOCO_GL", "")
             raise RendererUnavailableError(_gl_message(f"MUJOCO_GL={gl}: {_first_line(e)}")
                                            ) from e
+        self._scn = mujoco.MjvScene(vis, maxgeom=max(1000, 2 * (vis.ngeom + vis.nsite)))
+        self._mjcam = mujoco.MjvCamera()
+        self._mjcam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._mjcam.fixedcamid = self._cam
+        self._rect = mujoco.MjrRect(0, 0, width, height)
+        self._skybox = int(self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX])
+        self._rgb = np.empty((height, width, 3), np.uint8)
+        ty = math.tan(math.radians(float(model.cam_fovy[self._cam])) / 2)
+        self._tan = (ty * width / height, ty)  # half-extent of the image plane at depth 1
+        self._near = float(model.vis.map.znear * model.stat.extent)
+        self._planes = np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+        self._gl_module = _pyopengl() if self.cull else None
+        self._sky_list = self._flat_sky_list() if self._gl_module is not None else None
 
+    # --- what to draw ----------------------------------------------------------------------
+    def _moving_in_view(self, data: mujoco.MjData) -> bool:
+        pos, mat = data.cam_xpos[self._cam], data.cam_xmat[self._cam]
+        args = (pos, mat, self._near, *self._tan)
+        return (_glview.spheres_in_view(data.geom_xpos, self._moving_geoms, self._geom_r,
+                                        *args)
+                or _glview.spheres_in_view(data.site_xpos, self._moving_sites, self._site_r,
+                                           *args))
+
+    def _can_paint_sky(self, data: mujoco.MjData) -> bool:
+        """Whether painting the sky instead of the skybox pass is exact for this frame."""
+        pos = data.cam_xpos[self._cam]
+        if float(np.linalg.norm(pos)) > self._sky_clear_m:
+            return False  # a geom might lie as far as the skybox, which would cover it
+        for g in self._planes:  # a plane seen from behind is drawn transparent, after the sky
+            normal = data.geom_xmat[g].reshape(3, 3)[:, 2]
+            if float((pos - data.geom_xpos[g]) @ normal) < 1e-6:  # MuJoCo tests in float32
+                return False
+        return True
+
+    def _flat_sky_list(self) -> int | None:
+        """The display list that paints the sky, or None where that would not be exact."""
+        m = self._vis
+        sky = [t for t in range(m.ntex) if m.tex_type[t] == mujoco.mjtTexture.mjTEXTURE_SKYBOX]
+        if not sky or self._ctx.offSamples > 0:
+            return None
+        t = sky[0]  # mjr_render draws the first skybox
+        n = int(m.tex_width[t] * m.tex_height[t] * m.tex_nchannel[t])
+        texels = m.tex_data[m.tex_adr[t]:m.tex_adr[t] + n].reshape(-1, m.tex_nchannel[t])
+        if not np.all(texels == texels[0]):
+            return None
+        alpha = m.geom_rgba[:, 3].copy()
+        has = m.geom_matid >= 0
+        alpha[has] = m.mat_rgba[m.geom_matid[has], 3]
+        drawn = np.asarray(self._opt.geomgroup)[m.geom_group] > 0
+        site_drawn = np.asarray(self._opt.sitegroup)[m.site_group] > 0
+        if np.any(alpha[drawn] < 0.995) or np.any(m.site_rgba[site_drawn, 3] < 0.995):
+            return None  # transparent geoms are drawn after the skybox, blended over it
+        size = m.geom_size[self._planes]
+        if np.any((size[:, 0] == 0) | (size[:, 1] == 0)):
+            return None  # an infinite plane: the skybox pass adds haze over it
+        # every geom (the world's, and the moving bodies' within the model's extent) must lie
+        # nearer than the skybox, which MuJoCo draws at 0.7 zfar around the camera
+        far = float(m.vis.map.zfar * m.stat.extent)
+        static = drawn & (m.geom_bodyid == 0) & (m.geom_type != mujoco.mjtGeom.mjGEOM_PLANE)
+        reach = np.linalg.norm(m.geom_pos[static], axis=1) + m.geom_rbound[static]
+        reach = max(float(reach.max(initial=0.0)), 2.0 * float(m.stat.extent))
+        self._sky_clear_m = 0.6 * far - reach
+        if self._sky_clear_m <= 0:
+            return None
+        gl = self._gl_module
+        # the sky alone, as the skybox pass draws it, from the model's initial pose
+        data = mujoco.MjData(m)
+        mujoco.mj_forward(m, data)
+        opt = mujoco.MjvOption()
+        opt.geomgroup[:] = opt.sitegroup[:] = 0
+        mujoco.mjv_updateScene(m, data, opt, None, self._mjcam, mujoco.mjtCatBit.mjCAT_ALL,
+                               self._scn)
+        mujoco.mjr_render(self._rect, self._scn, self._ctx)
+        mujoco.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
+        colour = self._rgb.reshape(-1, 3)
+        if not np.all(colour == colour[0]):
+            return None
+        try:
+            return _glview.make_sky_list(gl, colour[0])
+        except Exception:  # no display lists (a core profile): keep the skybox pass
+            return None
+
+
+    # --- frames ----------------------------------------------------------------------------
     def render_rgb(self, data: mujoco.MjData) -> np.ndarray:
         """(height, width, 3) uint8 RGB frame of the current state."""
-        self._renderer.update_scene(data, self._cam)
-        return self._renderer.render()
+        self._draw(data)
+        return self._rgb[::-1].copy()  # OpenGL's rows run bottom-up
+
+    def _draw(self, data: mujoco.MjData) -> None:
+        """Render the current state into ``self._rgb`` (rows bottom-up)."""
+        self._gl.make_current()
+        moving = self._moving_in_view(data) if self.cull else True
+        self._opt.geomgroup[_glview.CULL_GROUP] = moving
+        self._opt.sitegroup[_glview.CULL_GROUP] = moving
+        mujoco.mjv_updateScene(self._vis, data, self._opt, None, self._mjcam,
+                               mujoco.mjtCatBit.mjCAT_ALL, self._scn)
+        paint = self._sky_list is not None and self._can_paint_sky(data)
+        self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0 if paint else self._skybox
+        mujoco.mjr_render(self._rect, self._scn, self._ctx)
+        if paint:
+            self._gl_module.glCallList(self._sky_list)
+        mujoco.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """(height, width) float32 grayscale frame in [0, 1]."""
-        rgb = self.render_rgb(data)
-        return (rgb @ (_LUMA / 255.0)).astype(np.float32)
+        self._draw(data)
+        return _glview.luma(self._rgb, _LUMA_DN)
 
     def close(self) -> None:
         """Free the OpenGL context."""
-        self._renderer.close()
+        if self._ctx is not None:
+            self._gl.make_current()
+            self._ctx.free()
+            self._ctx = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+
+
+def _pyopengl():
+    """PyOpenGL's ``GL`` module (MuJoCo's EGL and OSMesa backends use it), or None."""
+    try:
+        from OpenGL import GL
+    except Exception:  # no PyOpenGL, or no platform for it: the skybox pass is kept
+        return None
+    return GL
 
 
 class RayCastRenderer:

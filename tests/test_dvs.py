@@ -542,3 +542,63 @@ def test_bench_rows():
     assert [r["preset"] for r in rows] == ["clean", "realistic"]
     assert all(r["benchmark"] == "dvs" and r["frames_per_s"] > 0 and r["events_per_s"] >= 0
                for r in rows)
+
+
+# --- helpers of the recorder's frame clock, and going back a frame --------------------------
+
+def test_percentile_is_numpys_bit_for_bit():
+    from recorders.dvs import percentile
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 3, 7, 100, 16384):
+        for _ in range(20):
+            v = np.abs(rng.standard_normal(n)) * rng.choice([1e-3, 1.0, 50.0])
+            if n > 3:
+                v[rng.integers(0, n, n // 3)] = 0.0  # ties, as static pixels give
+            for q in (0.0, 1.0, 50.0, 90.0, 99.0, 99.9, 100.0, float(rng.uniform(0, 100))):
+                assert percentile(v, q) == float(np.percentile(v, q)), (n, q)
+    v = rng.random(50)
+    before = v.copy()
+    percentile(v, 99.0)
+    assert np.array_equal(v, before)  # the input is not partitioned in place
+    with pytest.raises(EventkitError):
+        percentile(np.array([]), 50.0)
+    with pytest.raises(EventkitError):
+        percentile(v, 101.0)
+
+
+def test_input_log_intensity_is_the_frames_lin_log():
+    emu = DVSEmulator(clean(), width=4, height=3, rng=0)
+    assert emu.input_log_intensity is None
+    frame = np.linspace(0.01, 1.0, 12).reshape(3, 4)
+    emu.process(frame, 0)
+    x = emu.input_log_intensity
+    assert np.array_equal(x, log_intensity(frame)) and not x.flags.writeable
+    emu.reset()
+    assert emu.input_log_intensity is None
+
+
+@pytest.mark.parametrize("preset", ["clean", "realistic"])
+def test_snapshot_and_restore_undo_frames(preset):
+    """Frames processed after a snapshot are undone by restore: processing other frames and
+    then the original ones again gives the original events and state, noise included."""
+    rng = np.random.default_rng(1)
+    frames = [rng.uniform(0.1, 1.0, (16, 16)) for _ in range(8)]
+    cfg = DVSConfig.preset(preset, shot_noise_rate_hz=50.0 if preset == "realistic" else 0.0)
+    emu = DVSEmulator(cfg, width=16, height=16, rng=3)
+    ref = DVSEmulator(cfg, width=16, height=16, rng=3)
+    for k in range(4):
+        emu.process(frames[k], 1000 * k)
+        ref.process(frames[k], 1000 * k)
+    snap = emu.snapshot()
+    for k in range(4, 6):  # a detour of other frames
+        emu.process(frames[7 - k], 1000 * k + 500)
+    emu.restore(snap)
+    for k in range(4, 8):
+        a, b = emu.process(frames[k], 1000 * k), ref.process(frames[k], 1000 * k)
+        assert a.tobytes() == b.tobytes()
+    for name in ("delta", "blind_until", "log_intensity"):
+        assert np.array_equal(getattr(emu.state, name), getattr(ref.state, name))
+    assert emu.state.n_events == ref.state.n_events > 0
+    emu.restore(snap)  # a snapshot stays usable
+    assert emu.state.t_prev == 3000

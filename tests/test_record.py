@@ -134,3 +134,51 @@ def test_replay_reproduces_the_online_run(short, tmp_path):
                 a, b = online[f"online/{group}/{key}"][()], replayed[f"{group}/{key}"][()]
                 assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True), (group, key)
         assert len(replayed["control/t"]) > 5
+
+
+def _datasets(path):
+    out = {}
+    with h5py.File(path) as h5:
+        h5.visititems(lambda k, v: out.update({k: v[()]}) if isinstance(v, h5py.Dataset)
+                      else None)
+    return out
+
+
+def _same_recordings(a, b):
+    da, db = _datasets(a), _datasets(b)
+    assert sorted(da) == sorted(db)
+    for k in da:
+        assert da[k].shape == db[k].shape, k
+        assert np.array_equal(da[k], db[k], equal_nan=da[k].dtype.kind == "f"), k
+
+
+def test_a_render_process_records_the_same_file(tmp_path, monkeypatch):
+    """Rendering and emulating in a second process gives the file of the sequential loop,
+    also when the simulation must step back: here perception's commands are replaced by a
+    turn every 0.15 s, so every few frames the ticks stepped ahead are undone."""
+    from recorders.loop import ClosedLoop
+
+    perceive = ClosedLoop._perceive
+
+    def turning(self, events, t_us):
+        perceive(self, events, t_us)
+        self.command = (t_us // 150_000) % 3 - 1
+
+    monkeypatch.setattr(ClosedLoop, "_perceive", turning)
+    config = RecordConfig(duration_s=1.5, seed=2, dvs="realistic")
+    results = [record(config, tmp_path / f"w{w}.h5", progress=False, workers=w)
+               for w in (1, 2)]
+    assert results[1].timers["rollbacks"] >= 5 and results[0].timers["rollbacks"] == 0
+    assert results[0].summary().split(":")[0] == results[1].summary().split(":")[0]
+    _same_recordings(tmp_path / "w1.h5", tmp_path / "w2.h5")
+    with Recording(tmp_path / "w2.h5") as rec:
+        assert set(np.unique(rec.read_group("robot")["command"])) == {-1, 0, 1}
+
+
+def test_a_renderer_the_render_process_cannot_make_is_one_error(tmp_path):
+    from recorders.render import RendererUnavailableError
+
+    with pytest.raises(RendererUnavailableError, match="vulkan"):
+        record(RecordConfig(duration_s=0.1, renderer="vulkan"), tmp_path / "x.h5",
+               progress=False, workers=2)
+    assert not list(tmp_path.iterdir())  # nothing written
