@@ -7,12 +7,12 @@ clock (:class:`FrameClock`) from the frame itself. Two sources do this:
 - :class:`LocalFrames` renders and emulates at once, in this process;
 - :class:`WorkerFrames` does it in a child process, so that rendering (on a machine without
   a GPU, Mesa's software rasteriser: a third to a half of the loop) and the emulator run
-  while the loop runs perception and steps physics. The loop streams the state of every
-  tick it steps, ahead of perception; the worker renders the ticks its clock picks and
-  sends back their events. When perception changes the command, the loop steps again from
-  the frame that changed it and starts a new *epoch*; the worker then returns its emulator
-  and clock to where they were before the next frame. The events, and so the recording, are
-  those of :class:`LocalFrames`, bit for bit (tested).
+  while the loop runs perception and steps physics. The loop steps ahead of perception and
+  sends the states of the ticks it stepped; the worker renders the ticks its clock picks and
+  sends back their events and the next frame's tick. When perception changes the command,
+  the loop steps again from the frame that changed it and starts a new *epoch*; the worker
+  then returns its emulator and clock to where they were before the next frame. The events,
+  and so the recording, are those of :class:`LocalFrames`, bit for bit (tested).
 """
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ class LocalFrames:
             close()
 
 
-_MSG = struct.Struct("<qqq")  # kind (0 state, 1 stop, 2 rewind), epoch, tick time or index
+_MSG = struct.Struct("<qqq")  # kind (0 states, 1 stop, 2 rewind), epoch, count or index
 _REPLY = struct.Struct("<qqqqqdd")  # kind (0 frame), epoch, index, t_us, next_t, render, emulate
 _STATE, _STOP, _REWIND = 0, 1, 2
 _HISTORY = 64
@@ -135,14 +135,16 @@ class WorkerFrames:
     """Render and emulate in a child process (``spawn``: a fresh interpreter, its own
     OpenGL context), on a stream of states.
 
-    The loop publishes the state of every tick it steps (:meth:`publish`: the joint
-    configuration the tick's kinematics are computed at, :attr:`SnakeSim.kinematics_qpos`);
-    the worker renders the ticks its frame clock picks, as soon as they are published,
-    computing the kinematics itself (``mj_kinematics``, ``mj_comPos``, ``mj_camlight``: what
-    ``mj_step`` computed, the same numbers), and sends back each frame's events
-    (:meth:`result`). :meth:`rewind` starts a new epoch from frame ``index``: the worker
-    returns its emulator and clock to where they were before that frame and renders it again
-    from the states published after.
+    The loop publishes the states of the ticks it steps, a batch per stepping
+    (:meth:`publish`: the joint configuration each tick's kinematics are computed at,
+    :attr:`SnakeSim.kinematics_qpos`); the worker renders the ticks its frame clock picks as
+    soon as their states are there, computing the kinematics itself (``mj_kinematics``,
+    ``mj_comPos``, ``mj_camlight``: what ``mj_step`` computed, the same numbers), and replies
+    with each frame's events (:meth:`replies`). :meth:`rewind` starts a new epoch from frame
+    ``index``: the worker forgets the states it holds, returns its emulator and clock to
+    where they were before that frame and renders it again from the states published next.
+    (About one message per frame each way: on this project's VM a message that wakes the
+    other process costs the sender about 0.1 ms, so states are not sent tick by tick.)
 
     Parameters
     ----------
@@ -195,25 +197,32 @@ class WorkerFrames:
             raise WorkerError(f"the render process ended unexpectedly (exit code "
                               f"{self._proc.exitcode})") from e
 
-    def publish(self, epoch: int, t_us: int, qpos: np.ndarray) -> None:
-        """The state of the tick at ``t_us`` (its kinematics' joint configuration)."""
-        self._conn.send_bytes(_MSG.pack(_STATE, epoch, t_us)
+    def publish(self, epoch: int, t_us: list[int], qpos: list[np.ndarray]) -> None:
+        """The states of ticks ``t_us`` (their kinematics' joint configurations), in one
+        message."""
+        if not t_us:
+            return
+        self._conn.send_bytes(_MSG.pack(_STATE, epoch, len(t_us))
+                              + np.asarray(t_us, np.int64).tobytes()
                               + np.ascontiguousarray(qpos, np.float64).tobytes())
 
     def rewind(self, epoch: int, index: int) -> None:
         """Frames from ``index`` on are to be made again, from the states of ``epoch``."""
         self._conn.send_bytes(_MSG.pack(_REWIND, epoch, index))
 
-    def result(self, epoch: int) -> FrameResult:
-        """The next frame of ``epoch`` (frames of older epochs are dropped)."""
-        while True:
+    def replies(self, epoch: int, block: bool = False) -> list[FrameResult]:
+        """The frames of ``epoch`` that arrived (frames of older epochs are dropped); with
+        ``block``, wait until there is at least one."""
+        out = []
+        while block and not out or self._conn.poll(0):
             msg = self._recv()
             kind, ep, index, t_us, next_t, render_s, emulate_s = _REPLY.unpack_from(msg)
             if kind != 0:
                 raise WorkerError(pickle.loads(msg[_REPLY.size:]))
             if ep == epoch:
                 events = np.frombuffer(msg, EVENT_DTYPE, offset=_REPLY.size).copy()
-                return FrameResult(ep, index, t_us, events, next_t, render_s, emulate_s)
+                out.append(FrameResult(ep, index, t_us, events, next_t, render_s, emulate_s))
+        return out
 
     def close(self) -> None:
         """Stop the child (waits briefly, then terminates it)."""
@@ -261,6 +270,7 @@ def _worker_main(conn, model_bytes: bytes, kind: str, dvs_args: dict,
         return
     clock = FrameClock(**clock_args)
     epoch, index, target = 0, 0, 0  # the next frame: its index and tick time
+    states: dict[int, np.ndarray] = {}  # published states of this epoch, by tick time
     before: dict[int, tuple] = {0: (dvs.snapshot(), clock.snapshot(), 0)}
     try:
         while True:
@@ -276,20 +286,30 @@ def _worker_main(conn, model_bytes: bytes, kind: str, dvs_args: dict,
                 snap_dvs, snap_clock, target = before[index]
                 dvs.restore(snap_dvs)
                 clock.restore(snap_clock)
+                states.clear()
                 continue
-            if ep != epoch or value != target:
-                continue  # a tick between frames, or of an abandoned epoch
-            data.qpos[:] = np.frombuffer(msg, np.float64, offset=_MSG.size)
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_comPos(model, data)
-            mujoco.mj_camlight(model, data)
-            events, next_t, render_s, emulate_s = _one_frame(renderer, dvs, clock, data,
-                                                             target)
-            conn.send_bytes(_REPLY.pack(0, epoch, index, target, next_t, render_s, emulate_s)
-                            + np.ascontiguousarray(events, EVENT_DTYPE).tobytes())
-            index, target = index + 1, next_t
-            before.pop(index - _HISTORY, None)
-            before[index] = (dvs.snapshot(), clock.snapshot(), target)
+            if ep != epoch:
+                continue  # states of an abandoned epoch
+            ticks = np.frombuffer(msg, np.int64, count=value, offset=_MSG.size)
+            qpos = np.frombuffer(msg, np.float64, offset=_MSG.size + 8 * value)
+            for t, q in zip(ticks.tolist(), qpos.reshape(value, -1), strict=True):
+                if t >= target:
+                    states[t] = q
+            while target in states:
+                data.qpos[:] = states.pop(target)
+                mujoco.mj_kinematics(model, data)
+                mujoco.mj_comPos(model, data)
+                mujoco.mj_camlight(model, data)
+                events, next_t, render_s, emulate_s = _one_frame(renderer, dvs, clock, data,
+                                                                 target)
+                conn.send_bytes(_REPLY.pack(0, epoch, index, target, next_t, render_s,
+                                            emulate_s)
+                                + np.ascontiguousarray(events, EVENT_DTYPE).tobytes())
+                index, target = index + 1, next_t
+                for t in [t for t in states if t < target]:
+                    del states[t]
+                before.pop(index - _HISTORY, None)
+                before[index] = (dvs.snapshot(), clock.snapshot(), target)
     except Exception as e:  # report, then end
         try:
             conn.send_bytes(_REPLY.pack(1, 0, 0, 0, 0, 0.0, 0.0) + pickle.dumps(

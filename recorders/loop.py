@@ -232,22 +232,23 @@ class ClosedLoop:
         """Render in the worker while this process perceives and steps ahead.
 
         The simulation steps ahead of the last frame perceived by ``LOOKAHEAD_FRAMES``
-        longest frame intervals, under the current command, publishing every tick's state to
-        the worker, which renders and emulates the frames its clock picks as soon as their
-        states arrive. Each tick keeps a snapshot of the state after it. If perceiving a
-        frame changes the command, the ticks after that frame are undone
-        (:meth:`SnakeSim.restore`) and stepped again in a new epoch, and the worker makes
-        the frames after it again. Ticks are logged only once the frames before them are
-        perceived, so their command is final.
+        longest frame intervals, under the current command, keeping a snapshot after every
+        tick and sending the ticks' states to the worker (a batch per stepping), which
+        renders and emulates the frames its clock picks as soon as their states are there,
+        ahead of perception. If perceiving a frame changes the command, the ticks after that
+        frame are undone (:meth:`SnakeSim.restore`) and stepped again in a new epoch, and
+        the worker makes the frames after it again. Ticks are logged only once the frames
+        before them are perceived, so their command is final.
         """
         sim, frames = self.sim, self.frames
         tick_us = sim.config.tick_us
         reach = LOOKAHEAD_FRAMES * (self.rc.max_frame_us // tick_us) * tick_us
-        ahead: deque[_Ahead] = deque()
+        self._ahead: deque[_Ahead] = deque()
+        self._ready: deque = deque()  # replies of this epoch, not perceived yet
         pool: list = []
         base = sim.snapshot()  # the state after the last frame tick logged
-        frames.publish(self._epoch, sim.t_us, sim.kinematics_qpos)
-        self._step_ahead(ahead, pool, min(reach, end_us))
+        frames.publish(self._epoch, [sim.t_us], [sim.kinematics_qpos])
+        self._step_ahead(pool, min(reach, end_us))
         index = 0
         while True:
             res = self._collect()
@@ -260,12 +261,14 @@ class ClosedLoop:
                     return done
             if self.command != command:  # undo the ticks after this frame, step again
                 sim.restore(base)
-                pool.extend(a.snap for a in ahead if a.snap is not None)
-                ahead.clear()
+                pool.extend(a.snap for a in self._ahead if a.snap is not None)
+                self._ahead.clear()
+                self._ready.clear()
                 self._epoch += 1
                 self.timers.rollbacks += 1
                 frames.rewind(self._epoch, index + 1)
-            self._step_ahead(ahead, pool, min(next_t, end_us))
+            self._step_ahead(pool, min(next_t, end_us))
+            ahead = self._ahead
             while ahead and ahead[0].t_us <= next_t:
                 a = ahead.popleft()
                 self._commit(a.rec)  # raises what stepping raised, if it did
@@ -277,8 +280,12 @@ class ClosedLoop:
                 done = self._after_tick(a.t_us, end_us, on_progress, a.rec.tick)
                 if done is not None:
                     return done
-            self._step_ahead(ahead, pool, min(next_t + reach, end_us))
+            self._step_ahead(pool, min(next_t + reach, end_us))
             index += 1
+
+    def _pump(self, block: bool = False) -> None:
+        """Take the worker's replies that arrived (with ``block``, wait for one)."""
+        self._ready.extend(self.frames.replies(self._epoch, block))
 
     # --- ticks ------------------------------------------------------------------------------
     def _step(self) -> _TickRecord:
@@ -296,19 +303,22 @@ class ClosedLoop:
             gt, body = sim.ground_truth, sim.body_pos
         return _TickRecord(tick, gt, body, None)
 
-    def _step_ahead(self, ahead: deque, pool: list, t_us: int) -> None:
-        """Step up to ``t_us``, publishing each tick and keeping it, with a snapshot of the
-        state after it, in ``ahead``."""
-        sim = self.sim
+    def _step_ahead(self, pool: list, t_us: int) -> None:
+        """Step up to ``t_us``, keeping each tick, with a snapshot of the state after it, in
+        ``self._ahead``, and publish the ticks' states to the worker (one message)."""
+        sim, ahead = self.sim, self._ahead
         if ahead and ahead[-1].rec.error is not None:
             return
+        ticks, qpos = [], []
         while sim.t_us < t_us:
             rec = self._step()
             if rec.error is not None:  # the tick that failed
                 ahead.append(_Ahead(sim.t_us + sim.config.tick_us, rec, None))
-                return
-            self.frames.publish(self._epoch, sim.t_us, sim.kinematics_qpos)
+                break
             ahead.append(_Ahead(sim.t_us, rec, sim.snapshot_into(pool.pop() if pool else None)))
+            ticks.append(sim.t_us)
+            qpos.append(sim.kinematics_qpos)
+        self.frames.publish(self._epoch, ticks, qpos)
 
     def _commit(self, rec: _TickRecord) -> None:
         if rec.error is not None:
@@ -333,10 +343,16 @@ class ClosedLoop:
 
     # --- one frame ------------------------------------------------------------------------
     def _collect(self):
-        start = time.perf_counter()
-        res = self.frames.result(self._epoch)
-        self.timers.wait += time.perf_counter() - start
-        return res
+        """The next frame: from the worker's replies (waiting for one), or rendered here."""
+        if not self.frames.is_async:
+            return self.frames.result(self._epoch)
+        if not self._ready:
+            self._pump()
+        if not self._ready:
+            start = time.perf_counter()
+            self._pump(block=True)
+            self.timers.wait += time.perf_counter() - start
+        return self._ready.popleft()
 
     def _frame_events(self, res) -> None:
         """Perceive a frame's events."""
