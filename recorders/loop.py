@@ -5,6 +5,10 @@ physics advances, and when the adaptive frame clock says so the head camera rend
 frame, the DVS emulator turns it into events, and the perception chain of
 :mod:`eventkit.perception` (the very object replay runs) turns events into spikes, poles,
 depths and turn commands. Everything is streamed into a schema-1 recording.
+
+Rendering, the emulator and the frame clock run in a second process where the machine has
+two CPUs (:mod:`recorders.framesource`); the simulation then steps ahead of perception and
+steps again where perception changed the command, and the recording is the same, bit for bit.
 """
 
 from __future__ import annotations
