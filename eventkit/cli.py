@@ -65,9 +65,27 @@ def _add_convert(sub) -> None:
     p.add_argument("--sort", action="store_true",
                    help="sort events by time instead of refusing decreasing timestamps")
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
-    p.add_argument("--compression", default="blosc-lz4",
-                   choices=("blosc-lz4", "blosc-zstd", "gzip", "none"))
+    from eventkit.h5out import COMPRESSIONS, DEFAULT_COMPRESSION
+
+    p.add_argument("--compression", default=DEFAULT_COMPRESSION, choices=COMPRESSIONS,
+                   help=_compression_help(COMPRESSIONS, DEFAULT_COMPRESSION))
     p.set_defaults(func=_cmd_convert)
+
+
+def _compression_help(choices: Sequence[str], default: str) -> str:
+    """``--compression``'s help: each name with its codec and level from the writer's table
+    (:data:`eventkit.h5out.BLOSC_CODECS`), so that the help cannot drift from what is written."""
+    from eventkit.h5out import BLOSC_CODECS
+
+    plain = {"gzip": "readable without hdf5plugin", "none": "uncompressed"}
+    named = []
+    for name in choices:
+        if name in BLOSC_CODECS:
+            cname, level = BLOSC_CODECS[name]
+            named.append(f"{name} (Blosc, {cname} level {level})")
+        else:  # a name new to the writer still shows, without a description
+            named.append(f"{name} ({plain[name]})" if name in plain else name)
+    return f"dataset compression: {', '.join(named)}; default {default} (docs/format.md)"
 
 
 def _add_sensor_flags(p) -> None:

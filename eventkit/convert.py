@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from eventkit.events import EVENT_DTYPE
 from eventkit.export import export_events, output_format
-from eventkit.h5out import check_output_path
+from eventkit.h5out import DEFAULT_COMPRESSION, check_output_path
 from eventkit.importers import EventSource, open_source
 from eventkit.recording import RecordingWriter
 
@@ -40,7 +40,7 @@ def _sorted_chunks(source: EventSource, chunk_size: int) -> Iterator[np.ndarray]
 
 def convert(src: str | os.PathLike, out: str | os.PathLike, *, format: str = "auto",
             width: int | None = None, height: int | None = None, sort: bool = False,
-            force: bool = False, compression: str = "blosc-lz4",
+            force: bool = False, compression: str = DEFAULT_COMPRESSION,
             chunk_size: int = 1_000_000, progress: bool | None = None,
             to: str | None = None) -> ConvertResult:
     """Convert ``src`` (any importable format) into the recording ``out``, or export it.

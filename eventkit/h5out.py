@@ -52,6 +52,11 @@ BLOSC_CODECS = {"blosc": ("blosclz", 5), "blosc-lz4": ("lz4", 5), "blosc-zstd": 
 eventkit 0.1.0 wrote and compresses as well or better (docs/format.md, "Compression")."""
 
 
+DEFAULT_COMPRESSION = "blosc"
+"""The compression every eventkit writer (recordings, replays, ``eventkit convert``) uses
+unless told otherwise (docs/format.md, "Compression")."""
+
+
 def compression_kwargs(name: str, dtype=None) -> dict[str, Any]:
     """h5py dataset keyword arguments for a compression name of :data:`COMPRESSIONS`.
 
@@ -308,7 +313,7 @@ class H5Output(KeepOnSuccess):
     """
 
     def __init__(self, path, *, force: bool = False, inputs: tuple = (),
-                 compression: str = "blosc", flush_interval_s: float = 1.0,
+                 compression: str = DEFAULT_COMPRESSION, flush_interval_s: float = 1.0,
                  chunk_rows: int = 1 << 16):
         self.path = check_output_path(path, force=force, inputs=inputs)
         self.tmp_path = partial_path(self.path)

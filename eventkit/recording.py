@@ -30,7 +30,7 @@ from eventkit import h5in
 from eventkit._version import __version__
 from eventkit.errors import CorruptFileError, EventkitError, NotARecordingError
 from eventkit.events import EVENT_DTYPE, check_bounds, check_monotonic
-from eventkit.h5out import H5Output, KeepOnSuccess
+from eventkit.h5out import DEFAULT_COMPRESSION, H5Output, KeepOnSuccess
 from eventkit.schema import (
     EVENT_FIELDS,
     MS_TO_IDX_DTYPE,
@@ -89,7 +89,7 @@ class RecordingWriter(KeepOnSuccess):
 
     def __init__(self, path, *, width: int, height: int, source: str,
                  config: Mapping[str, Any] | None = None, t_offset: int | None = None,
-                 fov_deg: float = 65.0, force: bool = False, compression: str = "blosc",
+                 fov_deg: float = 65.0, force: bool = False, compression: str = DEFAULT_COMPRESSION,
                  flush_interval_s: float = 1.0):
         self.meta = RecordingMeta(
             sensor_width=int(width), sensor_height=int(height), source=source,

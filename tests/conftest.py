@@ -27,6 +27,26 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
+@pytest.fixture
+def run_cli(capsys):
+    """Run ``eventkit ARGS`` in-process: ``run_cli(*args) -> (status, stdout, stderr)``.
+
+    A usage error's ``SystemExit`` becomes its status, and each call returns only what that
+    call printed (``capsys`` is read and reset), so a test can run several commands.
+    """
+    from eventkit.cli import main
+
+    def run(*args) -> tuple[int, str, str]:
+        try:
+            status = main([str(a) for a in args])
+        except SystemExit as e:
+            status = e.code
+        out, err = capsys.readouterr()
+        return status, out, err
+
+    return run
+
+
 @pytest.fixture(scope="session")
 def short_recording(tmp_path_factory) -> Path:
     """A 4 s closed-loop recording of paper case 2 (seed 0), made once per test session."""

@@ -43,6 +43,28 @@ def test_summary_has_one_line_per_benchmark_and_the_machine():
     assert text[-1] == "Machine: M."
 
 
+def test_io_and_record_rows_timed_in_rounds_show_the_median_and_the_range():
+    rows = [
+        {"benchmark": "io", "measure": "read (1M-event chunks)", "events_per_s": 100e6,
+         "seconds": 0.1, "seconds_min": 0.08, "seconds_max": 0.125, "rounds": 5,
+         "machine": "M"},
+        {"benchmark": "io", "measure": "write", "events_per_s": 50e6, "seconds": 0.2,
+         "seconds_min": 0.2, "seconds_max": 0.2, "rounds": 1, "machine": "M"},
+        {"benchmark": "record", "dvs": "clean", "real_time_factor": 2.0, "seconds": 10.0,
+         "seconds_min": 9.0, "seconds_max": 12.5, "rounds": 3, "machine": "M"},
+        {"benchmark": "record", "dvs": "realistic", "real_time_factor": 1.5, "machine": "M"},
+    ]
+    text = summary_markdown(rows).splitlines()
+    # rates scale as 1/seconds: the slowest round gives the low end
+    assert ("| I/O: read (1M-event chunks) | 100.0 M events/s (median of 5 rounds, "
+            "80.0–125.0) |") in text
+    assert ("| recorder, paper case 2, DVS clean | 2.00x real time (median of 3 rounds, "
+            "1.60–2.22x) |") in text
+    # one round, or rows from before the rounds were kept: no range to show
+    assert "| I/O: write | 50.0 M events/s |" in text
+    assert "| recorder, paper case 2, DVS realistic | 1.50x real time |" in text
+
+
 def test_cpu_steal_share_between_two_samples():
     from pipelines.bench import _cpu_times, _steal_percent
 

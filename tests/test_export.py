@@ -13,7 +13,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from eventkit.cli import main
 from eventkit.convert import convert
 from eventkit.errors import EventkitError, NonMonotonicTimestampsError, OutOfBoundsError
 from eventkit.events import EVENT_DTYPE, make_events
@@ -90,15 +89,6 @@ def export_tmp(folder: Path, name: str, to: str, events, width, height) -> Path:
                          width=width, height=height) == len(events)
     assert not list(folder.glob("*.partial"))
     return out
-
-
-def run_cli(capsys, *args):
-    try:
-        status = main([str(a) for a in args])
-    except SystemExit as e:
-        status = e.code
-    out, err = capsys.readouterr()
-    return status, out, err
 
 
 def assert_one_line_error(status, err, *words):
@@ -303,19 +293,19 @@ def stream(n=300):
 
 
 @needs_dv
-def test_cli_exports_by_extension_and_by_to(tmp_path, capsys):
+def test_cli_exports_by_extension_and_by_to(tmp_path, run_cli):
     events = stream()
     src = write_txt(tmp_path / "ev.txt", events)
-    status, out, _ = run_cli(capsys, "convert", src, tmp_path / "ev.aedat4")
+    status, out, _ = run_cli("convert", src, tmp_path / "ev.aedat4")
     assert status == 0 and "300 events" in out
     assert_same(read_dv(tmp_path / "ev.aedat4")[0], events)
-    assert run_cli(capsys, "convert", src, tmp_path / "ev.raw", "--to", "evt3")[0] == 0
+    assert run_cli("convert", src, tmp_path / "ev.raw", "--to", "evt3")[0] == 0
     assert open_source(tmp_path / "ev.raw").format == "evt3"
-    assert run_cli(capsys, "convert", src, tmp_path / "ev.dat", "--to", "npy")[0] == 0
+    assert run_cli("convert", src, tmp_path / "ev.dat", "--to", "npy")[0] == 0
     assert_same(read_back(tmp_path / "ev.dat", 128, 128)[0], events)
 
 
-def test_cli_errors_are_one_line(tmp_path, capsys):
+def test_cli_errors_are_one_line(tmp_path, run_cli):
     src = write_txt(tmp_path / "ev.txt", stream())
     cases = [
         (("convert", src, tmp_path / "o.aedat4", "--to", "hdf9"), ("--to", "hdf9", "evt2")),
@@ -325,29 +315,29 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
         (("convert", src, tmp_path / "missing" / "o.npy"), ("missing", "create it")),
     ]
     for args, words in cases:
-        status, _, err = run_cli(capsys, *args)
+        status, _, err = run_cli(*args)
         assert_one_line_error(status, err, *words)
     wide = tmp_path / "wide.txt"
     write_txt(wide, make_events([1], [3000], [0], [1]), header="4096 16")
-    status, _, err = run_cli(capsys, "convert", wide, tmp_path / "w.raw", "--to", "evt2")
+    status, _, err = run_cli("convert", wide, tmp_path / "w.raw", "--to", "evt2")
     assert_one_line_error(status, err, "4096x16", "2048", "aedat4")
     gap = write_txt(tmp_path / "gap.txt", make_events([0, 20_000_000], [1, 2], [1, 2], [1, 0]))
-    status, _, err = run_cli(capsys, "convert", gap, tmp_path / "g.raw", "--to", "evt3")
+    status, _, err = run_cli("convert", gap, tmp_path / "g.raw", "--to", "evt3")
     assert_one_line_error(status, err, "gap.txt", "index 1", "--to evt2")
-    assert run_cli(capsys, "convert", gap, tmp_path / "g.raw", "--to", "evt2")[0] == 0
-    status, _, err = run_cli(capsys, "convert", gap, tmp_path / "g.raw", "--to", "evt2")
+    assert run_cli("convert", gap, tmp_path / "g.raw", "--to", "evt2")[0] == 0
+    status, _, err = run_cli("convert", gap, tmp_path / "g.raw", "--to", "evt2")
     assert_one_line_error(status, err, "--force")
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(("o.", "w."))]
     assert not list(tmp_path.glob("*.partial"))
 
 
-def test_cli_export_refuses_decreasing_time_unless_sorted(tmp_path, capsys):
+def test_cli_export_refuses_decreasing_time_unless_sorted(tmp_path, run_cli):
     events = stream()
     events["t"][77] = 0
     src = write_txt(tmp_path / "bad.txt", events)
-    status, _, err = run_cli(capsys, "convert", src, tmp_path / "o.npy")
+    status, _, err = run_cli("convert", src, tmp_path / "o.npy")
     assert_one_line_error(status, err, "bad.txt", "index 77", "--sort")
     assert not list(tmp_path.glob("o.npy*"))
-    assert run_cli(capsys, "convert", src, tmp_path / "o.npy", "--sort")[0] == 0
+    assert run_cli("convert", src, tmp_path / "o.npy", "--sort")[0] == 0
     got = np.load(tmp_path / "o.npy")
     np.testing.assert_array_equal(got["t"], np.sort(events["t"]))

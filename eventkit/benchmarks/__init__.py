@@ -100,6 +100,12 @@ def _spread(row: dict, value: float, fmt: str, *, rate: bool = False) -> str | N
     return f"{lo:{fmt}}–{hi:{fmt}}"
 
 
+def _rounds_note(row: dict, spread: str | None, unit: str = "") -> str:
+    """`` (median of N rounds, LO–HI)`` after a row's median figure; empty for a row timed
+    once (``spread`` None), which has no range to show."""
+    return f" (median of {row['rounds']} rounds, {spread}{unit})" if spread else ""
+
+
 def _summary_line(row: dict) -> tuple[str, str] | None:
     """(what, measured) for one benchmark row, or None for rows the summary leaves out.
 
@@ -107,7 +113,9 @@ def _summary_line(row: dict) -> tuple[str, str] | None:
     """
     b = row["benchmark"]
     if b == "io":
-        return f"I/O: {row['measure']}", f"{row['events_per_s'] / 1e6:.1f} M events/s"
+        rate = row["events_per_s"] / 1e6
+        spread = _spread(row, rate, ".1f", rate=True)
+        return f"I/O: {row['measure']}", f"{rate:.1f} M events/s" + _rounds_note(row, spread)
     if b == "snn":
         rate = row["events_per_s"] / 1e6
         spread = _spread(row, rate, ".3g", rate=True)
@@ -117,13 +125,15 @@ def _summary_line(row: dict) -> tuple[str, str] | None:
     if b == "dvs":
         return f"DVS emulator, {row['preset']}", f"{row['frames_per_s']:.0f} frames/s"
     if b == "record":
+        rtf = row["real_time_factor"]
+        spread = _spread(row, rtf, ".2f", rate=True)
         return (f"recorder, paper case 2, DVS {row['dvs']}",
-                f"{row['real_time_factor']:.2f}x real time")
+                f"{rtf:.2f}x real time" + _rounds_note(row, spread, "x"))
     if b == "replay" and "real_time_factor" in row and row.get("real_time_factor"):
         rtf = row["real_time_factor"]
         spread = _spread(row, rtf, ".1f", rate=True)
-        return (f"replay: {row['measure']}", f"{rtf:.1f}x real time"
-                + (f" (median of {row['rounds']} rounds, {spread}x)" if spread else ""))
+        return (f"replay: {row['measure']}",
+                f"{rtf:.1f}x real time" + _rounds_note(row, spread, "x"))
     if b == "replay" and "speedup_vs_serial" in row:
         steal = row.get("cpu_steal_percent")
         rounds = row.get("rounds")

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from eventkit.events import make_events
+from eventkit.h5out import DEFAULT_COMPRESSION
 from eventkit.recording import Recording, RecordingWriter
 
 
@@ -84,7 +85,7 @@ def _read(path: Path) -> tuple[float, int]:
     return time.perf_counter() - start, n_read
 
 
-def run(n_events: int = 10_000_000, *, compression: str = "blosc", rounds: int = 5,
+def run(n_events: int = 10_000_000, *, compression: str = DEFAULT_COMPRESSION, rounds: int = 5,
         window_rounds: int = 3) -> list[dict]:
     """Write, read and window-iterate a generated stream; return one row per measurement.
 
