@@ -104,7 +104,7 @@ def cluster_lines(theta, rho, wt, rt, rr, min_support, max_lines) -> np.ndarray:
     return labels
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cluster_kernel(theta, rho, wt, rt, rr, min_support, max_lines):
     n = theta.size
     labels = np.full(n, -1, np.int64)
@@ -113,22 +113,15 @@ def _cluster_kernel(theta, rho, wt, rt, rr, min_support, max_lines):
     # only the rows within rt of a spike's angle can hold a non-zero window sum
     a_lo = max(theta.min() - rt, 0)
     n0 = min(theta.max() + rt + 1, 180) - a_lo
-    h = np.zeros((n0, n1))
+    # window sums, each spike added to the cells whose window holds it (and taken off again
+    # when its line is removed): far fewer additions than summing every window, and exact
+    # for integer weights in any order, so equal to the reference's
+    box = np.zeros((n0, n1))
     for i in range(n):
-        h[theta[i] - a_lo, rho[i] - r0] += wt[i]
-    # integral image, then window sums: exact for integer weights, like the reference's
-    c = np.zeros((n0 + 1, n1 + 1))
-    for a in range(n0):
-        for b in range(n1):
-            c[a + 1, b + 1] = h[a, b] + c[a, b + 1] + c[a + 1, b] - c[a, b]
-    box = np.empty((n0, n1))
+        _scatter(box, theta[i] - a_lo, rho[i] - r0, rt, rr, wt[i])
     row_best = np.empty(n0)
     row_arg = np.empty(n0, np.int64)
     for a in range(n0):
-        a0, a1 = max(a - rt, 0), min(a + rt + 1, n0)
-        for b in range(n1):
-            b0, b1 = max(b - rr, 0), min(b + rr + 1, n1)
-            box[a, b] = c[a1, b1] - c[a0, b1] - c[a1, b0] + c[a0, b0]
         _row_max(box, a, row_best, row_arg)
     for line in range(max_lines):
         best, tk = -np.inf, 0
@@ -143,18 +136,17 @@ def _cluster_kernel(theta, rho, wt, rt, rr, min_support, max_lines):
             if (labels[i] < 0 and abs(theta[i] - a_lo - tk) <= rt
                     and abs(rho[i] - r0 - rk) <= rr):
                 labels[i] = line
-                h[theta[i] - a_lo, rho[i] - r0] -= wt[i]
+                _scatter(box, theta[i] - a_lo, rho[i] - r0, rt, rr, -wt[i])
                 found = True
         if not found:
             break
+        # the removed spikes lie within rt of row tk: only rows within 2 rt of it change
         for a in range(max(tk - 2 * rt, 0), min(tk + 2 * rt + 1, n0)):
-            for b in range(max(rk - 2 * rr, 0), min(rk + 2 * rr + 1, n1)):
-                _box_cell(h, box, a, b, rt, rr)
             _row_max(box, a, row_best, row_arg)
     return labels
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _row_max(box, a, row_best, row_arg):
     best, arg = -np.inf, 0
     for b in range(box.shape[1]):
@@ -163,13 +155,12 @@ def _row_max(box, a, row_best, row_arg):
     row_best[a], row_arg[a] = best, arg
 
 
-@numba.njit(cache=True)
-def _box_cell(h, box, a, b, rt, rr):
-    total = 0.0
-    for i in range(max(a - rt, 0), min(a + rt + 1, h.shape[0])):
-        for j in range(max(b - rr, 0), min(b + rr + 1, h.shape[1])):
-            total += h[i, j]
-    box[a, b] = total
+@numba.njit(cache=True, nogil=True)
+def _scatter(box, a, b, rt, rr, w):
+    """Add ``w`` to the window sums of the cells within (rt, rr) of cell (a, b)."""
+    for i in range(max(a - rt, 0), min(a + rt + 1, box.shape[0])):
+        for j in range(max(b - rr, 0), min(b + rr + 1, box.shape[1])):
+            box[i, j] += w
 
 
 def extract_lines(theta, rho, t=None, weight=None, *, cluster_dtheta_deg=3,
@@ -223,7 +214,7 @@ def extract_lines(theta, rho, t=None, weight=None, *, cluster_dtheta_deg=3,
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _stats_kernel(labels, n_lines, theta, rho, t, wt):
     """Each line's weighted support, means and centred sums (see :data:`LINE_DTYPE`), in
     the order :func:`line_stats_reference` adds them."""
@@ -361,7 +352,7 @@ def follow_motion(lines: np.ndarray, theta, rho, t, weight=None, *, cluster_dthe
     return res[np.argsort(-res["support"], kind="stable")]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _follow_kernel(start, th, r, tt, w, half_theta, half_rho, iterations):
     n = th.size
     taken = np.zeros(n, np.bool_)

@@ -125,10 +125,22 @@ class Perception:
         ``head_t_us``/``head_angle_rad``: head-angle samples for the camera offset (Eq. 5);
         without them the camera offset is 0.
         """
+        lines = self.detect(events, until=until)
+        return self.downstream(lines, events, until=until, head_t_us=head_t_us,
+                               head_angle_rad=head_angle_rad)
+
+    def detect(self, events: np.ndarray, *, until: int | None = None) -> np.ndarray:
+        """The line detector's part of :meth:`process`: its new rows for ``events``.
+
+        It shares no state with :meth:`downstream`, so the two may run in two threads, one
+        chunk apart (as replay does), and give what :meth:`process` gives."""
         if self.detector_group == "snn":
-            lines = self._lines.process(events)
-        else:
-            lines = self._lines.process(events, until=until)
+            return self._lines.process(events)
+        return self._lines.process(events, until=until)
+
+    def downstream(self, lines: np.ndarray, events: np.ndarray, *, until: int | None = None,
+                   head_t_us=None, head_angle_rad=None) -> dict[str, np.ndarray]:
+        """The rest of :meth:`process`: ``lines`` from :meth:`detect` of ``events``."""
         return self._downstream(lines, until, head_t_us, head_angle_rad, events=events)
 
     def finish(self, *, head_t_us=None, head_angle_rad=None) -> dict[str, np.ndarray]:

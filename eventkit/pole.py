@@ -34,7 +34,7 @@ from eventkit.config import check_bools, check_ints, check_numbers
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
 from eventkit.lines import LINE_DTYPE, cluster_lines, extract_lines, line_column  # noqa: F401
-from eventkit.pole_robust import Track, robust_pole
+from eventkit.pole_robust import Track, robust_pole, robust_pole_fast
 from eventkit.slots import advance, check_not_before, slot_runs
 
 POLE_DTYPE = np.dtype([("t", "<i8"), ("theta", "<f4"), ("width", "<f4"), ("offset", "<f4"),
@@ -349,6 +349,10 @@ class PoleDetector:
     Parameters
     ----------
     config : PoleConfig, optional
+    reference : bool, optional
+        Run the robust method's plain NumPy/Python reference (:func:`robust_pole`) rather
+        than its kernels (:func:`eventkit.pole_robust.robust_pole_fast`); the poles are the
+        same, bit for bit. For tests.
 
     Notes
     -----
@@ -367,8 +371,9 @@ class PoleDetector:
     (0, [(50000, 90.0, 10.0, 45.0, 2)])
     """
 
-    def __init__(self, config: PoleConfig | None = None):
+    def __init__(self, config: PoleConfig | None = None, *, reference: bool = False):
         self.config = config if config is not None else PoleConfig()
+        self.reference = reference
         self.reset()
 
     def reset(self) -> None:
@@ -397,17 +402,17 @@ class PoleDetector:
         """
         check_spikes(spikes, "pole")
         st = self.state
-        if events is not None and events.size and self.config.method == "robust":
-            st.events.append(events[["t", "x", "y", "p"]].copy())
         t = spikes["t"]
         check_monotonic(t, previous=st.last_t, where="pole: spikes")
         check_not_before(t, st.complete_until, "pole: spike")
+        if events is not None and events.size and self.config.method == "robust":
+            st.events.append(events[["t", "x", "y", "p"]])  # copied by _own if still held
         out = []
-        for kk, a, b in slot_runs(t, self.config.slot_us):
+        for kk, a, b in self._runs(t):
             if st.pending and kk != st.slot:
                 out.append(self._close())
             st.slot = kk
-            st.pending.append(spikes[a:b].copy())
+            st.pending.append(spikes[a:b])
         if t.size:
             st.last_t = int(t[-1])
         if until is not None:
@@ -416,7 +421,23 @@ class PoleDetector:
                     (st.slot + 1) * self.config.slot_us <= int(until)):
                 out.append(self._close())
         self._drop_old_events()
+        self._own()
         return _stack(out)
+
+    def _runs(self, t: np.ndarray):
+        """:func:`slot_runs` of the time-ordered ``t``, at once for one slot (the usual
+        chunk: a replay window or a control step)."""
+        slot_us = self.config.slot_us
+        if t.size and int(t[0]) // slot_us == int(t[-1]) // slot_us:
+            return ((int(t[0]) // slot_us, 0, t.size),)
+        return slot_runs(t, slot_us)
+
+    def _own(self) -> None:
+        """Copy the views of this call's input that the state still holds: the caller may
+        reuse its arrays, and the slots closed in the call needed no copy."""
+        st = self.state
+        st.pending = [p if p.base is None else p.copy() for p in st.pending]
+        st.events = [e if e.base is None else e.copy() for e in st.events]
 
     def _drop_old_events(self) -> None:
         """Keep only events that a slot still to be closed can use (bounded memory)."""
@@ -431,8 +452,7 @@ class PoleDetector:
             keep = max(known) // slot_us * slot_us if known else None
         if keep is None:
             return
-        if len(st.events) > 1:
-            st.events = [np.concatenate(st.events)]
+        st.events = _joined(st.events)
         ev = st.events[0]
         if ev.size and ev["t"][0] < keep:
             st.events = [ev[np.searchsorted(ev["t"], keep):]]
@@ -445,19 +465,28 @@ class PoleDetector:
     def _close(self) -> np.ndarray:
         st = self.state
         cfg = self.config
-        sp = np.concatenate(st.pending)
+        sp = st.pending[0] if len(st.pending) == 1 else np.concatenate(st.pending)
         st.pending = []
         if cfg.method == "paper":
             pole = paper_pole(sp["theta"], sp["rho"], sp["polarity"],
                               max_dtheta_deg=cfg.max_dtheta_deg,
                               min_width_px=cfg.min_width_px, row=cfg.row)
-        else:
+        elif self.reference:
             weight = (sp["votes"].astype(np.float64) if "votes" in sp.dtype.names
                       else None)
             pole, st.track = robust_pole(sp["theta"].astype(np.int64),
                                          sp["rho"].astype(np.int64),
                                          sp["t"] - st.slot * cfg.slot_us, sp["polarity"],
                                          cfg, st.track, st.slot, weight, self._slot_events())
+        else:
+            weight = (sp["votes"].astype(np.float64) if "votes" in sp.dtype.names
+                      else None)
+            start = st.slot * cfg.slot_us
+            ev = self._slot_event_rows()
+            events = None if ev is None else (ev["x"], ev["y"], ev["t"], ev["p"])
+            pole, st.track = robust_pole_fast(sp["theta"], sp["rho"], sp["t"], sp["polarity"],
+                                              cfg, st.track, st.slot, weight, events, t0=start,
+                                              events_t0=start)
         rec = np.empty(0 if pole is None else 1, POLE_DTYPE)
         if pole is not None:
             rec["t"] = (st.slot + 1) * cfg.slot_us
@@ -466,21 +495,36 @@ class PoleDetector:
         return rec
 
 
-    def _slot_events(self):
-        """The open slot's events as (x, y, t from the slot's start, on), or None."""
+    def _slot_event_rows(self):
+        """The open slot's events (rows of the stored ones), or None."""
         st = self.state
         if not st.events:
             return None
-        ev = np.concatenate(st.events) if len(st.events) > 1 else st.events[0]
+        ev = _joined(st.events)[0]
         start = st.slot * self.config.slot_us
         end = start + self.config.slot_us
         a, b = np.searchsorted(ev["t"], [start, end])  # events come in time order
         st.events = [ev[b:]]
         ev = ev[a:b]
-        if not ev.size:
+        return ev if ev.size else None
+
+    def _slot_events(self):
+        """The open slot's events as (x, y, t from the slot's start, on), or None."""
+        ev = self._slot_event_rows()
+        if ev is None:
             return None
+        start = self.state.slot * self.config.slot_us
         return (ev["x"].astype(np.float64), ev["y"].astype(np.float64),
                 (ev["t"] - start).astype(np.float64), ev["p"] != 0)
+
+
+def _joined(parts: list) -> list:
+    """The non-empty ``parts`` as one array (a list of one; the last part if all are
+    empty), concatenated only where there are several."""
+    full = [p for p in parts if p.size]
+    if len(full) > 1:
+        return [np.concatenate(full)]
+    return full or parts[-1:]
 
 
 def _stack(parts: list) -> np.ndarray:

@@ -28,12 +28,15 @@ docs/algorithms.md for the measurements behind each step. Per slot:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from eventkit import _pole_kernel as K
+from eventkit.events import EVENT_DTYPE
 from eventkit.lines import extract_lines, follow_motion, line_column, merge_moving
 from eventkit.pole_refine import refine_pair
 
@@ -333,3 +336,119 @@ def _report_pair(c: np.ndarray, track: Track | None, slot: int, cfg: PoleConfig)
     track.strength = float(c[_STR])
     track.theta = float(c[_TH])
     return (float(c[_TH]), float(track.width[0]), col, 2), track
+
+
+# --------------------------------------------------------------------------------------
+# The same method by the kernels of eventkit._pole_kernel
+# --------------------------------------------------------------------------------------
+
+_NO_WEIGHT = np.empty(0)
+_NO_EVENTS = tuple(np.empty(0, EVENT_DTYPE)[f] for f in ("x", "y", "t", "p"))
+"""No events, typed as a slot's events are (one compiled kernel for both)."""
+
+
+@functools.cache
+def kernel_params(cfg: PoleConfig) -> np.ndarray:
+    """``cfg``'s scalars as :func:`eventkit._pole_kernel.robust_slot_kernel` reads them
+    (``K.P_*``), the derived ones computed as the reference computes them."""
+    p = np.empty(K.N_PARAMS)
+    p[[K.P_ROW, K.P_SLOT_US, K.P_MAX_DTHETA, K.P_MIN_WIDTH, K.P_WIDTH_LIMIT, K.P_MAX_TILT,
+       K.P_SENSOR_W, K.P_RT, K.P_RR, K.P_MIN_SUPPORT, K.P_MAX_LINES]] = (
+        cfg.row, cfg.slot_us, cfg.max_dtheta_deg, cfg.min_width_px, cfg.width_limit_px,
+        cfg.max_tilt_deg, cfg.sensor_width, cfg.cluster_dtheta_deg, cfg.cluster_drho_px,
+        float(cfg.min_support), cfg.max_lines)
+    p[[K.P_PRIOR, K.P_GATE, K.P_PREFERENCE, K.P_REPLACE, K.P_NOISE2, K.P_SINGLE_EDGE,
+       K.P_TIMEOUT, K.P_MARGIN, K.P_ACCEL, K.P_MERGE]] = (
+        _drift_prior(cfg), cfg.gate_column_px, cfg.track_preference, cfg.replace_ratio,
+        cfg.width_noise_px ** 2, cfg.single_edge, cfg.track_timeout_slots,
+        cfg.single_edge_margin_px, cfg.max_accel_px_s2 * (cfg.slot_us * 1e-6) ** 2,
+        cfg.merge_moving)
+    p[[K.P_REFINE, K.P_REFINE_WINDOW, K.P_INNER_FRAC, K.P_MIN_EVENTS, K.P_MAX_SLOPE,
+       K.P_DRIFT, K.P_COL_END, K.P_COAST]] = (
+        cfg.refine_events, cfg.refine_window_px, cfg.refine_inner_frac,
+        cfg.refine_min_events, math.tan(math.radians(cfg.max_tilt_deg)),
+        cfg.drift_correction, cfg.column_at_slot_end, cfg.coast_slots)
+    p.flags.writeable = False
+    return p
+
+
+@functools.cache
+def kernels_match_numpy() -> bool:
+    """Whether the kernels' sin and cos are NumPy's and libm's, bit for bit, on this
+    machine (NumPy may use its own SIMD routines); where not, the reference runs."""
+    x = np.deg2rad(np.linspace(0.0, 180.0, 4001) + 1e-3 * np.arange(4001) % 0.37)
+    s, c = K.trig_kernel(x)
+    return bool(np.array_equal(s, np.sin(x)) and np.array_equal(c, np.cos(x))
+                and s.tolist() == [math.sin(v) for v in x.tolist()])
+
+
+def _exact(weight: np.ndarray) -> bool:
+    """Whether :func:`eventkit.lines.extract_lines` runs its kernel on these weights."""
+    return bool(np.all(weight == np.round(weight)) and np.all(np.abs(weight) < 2**40))
+
+
+def _track_args(track: Track | None, slot: int, cfg: PoleConfig):
+    """The kernel's ``trk`` (``K.T_*``) and the predicted covariance (None without track)."""
+    if track is None:
+        return np.zeros(K.N_TRACK), None
+    pred, x, cov = track.predict(slot, cfg)
+    trk = np.array([1.0, slot - track.slot, track.column, track.velocity, track.width[0],
+                    track.single, track.strength, track.hits, track.theta, track.mid[0],
+                    track.mid[1], pred, x[0], x[1], cov[0, 0], cov[0, 1], cov[1, 0],
+                    cov[1, 1]])
+    return trk, cov
+
+
+def _track_of(out: np.ndarray, track: Track | None, cov, slot: int,
+              cfg: PoleConfig) -> Track | None:
+    """The track after the slot, from the kernel's ``out``."""
+    action = int(out[K.O_ACTION])
+    if action == K.KEEP:
+        return track
+    col, vel = float(out[K.O_COL]), float(out[K.O_VEL])
+    if action == K.SINGLE:
+        w, th = float(out[K.O_WIDTH]), float(out[K.O_THETA])
+        return Track(slot, col, vel, np.array([w, 0.0]), cov, single=track.single + 1,
+                     hits=track.hits, strength=track.strength, theta=th)
+    if action == K.NEW:
+        new = new_track(slot, col, vel, float(out[K.O_X0]), cfg)
+    else:
+        new = Track(slot, col, vel, out[[K.O_X0, K.O_X1]].copy(),
+                    out[[K.O_C00, K.O_C01, K.O_C10, K.O_C11]].reshape(2, 2),
+                    hits=track.hits + 1)
+    new.mid = (float(out[K.O_MID0]), float(out[K.O_MID1]))
+    new.strength = float(out[K.O_STRENGTH])
+    new.theta = float(out[K.O_TRACK_THETA])
+    return new
+
+
+def robust_pole_fast(theta, rho, t, polarity, cfg: PoleConfig, track: Track | None,
+                     slot: int, weight=None, events=None, *, t0: int = 0,
+                     events_t0: int = 0):
+    """:func:`robust_pole` by the kernels of :mod:`eventkit._pole_kernel`: the same pole
+    and track, bit for bit.
+
+    Parameters as :func:`robust_pole`, but ``t`` may be absolute: ``t - t0`` is the time
+    from the slot's start (likewise the events' ``t - events_t0``), and the arrays may have
+    any integer (spikes) or numeric (events) dtype. Weights that are not all integers, and
+    machines whose NumPy computes sin or cos unlike the kernels, get the reference.
+    """
+    if (weight is not None and not _exact(weight)) or not kernels_match_numpy():
+        if events is not None:
+            x, y, te, p = (np.asarray(e) for e in events)
+            events = (x.astype(np.float64), y.astype(np.float64),
+                      (te - events_t0).astype(np.float64), p != 0)
+        return robust_pole(np.asarray(theta, np.int64), np.asarray(rho, np.int64),
+                           np.asarray(t) - t0, polarity, cfg, track, slot, weight, events)
+    if track is not None and slot - track.slot > cfg.track_timeout_slots:
+        track = None
+    trk, cov = _track_args(track, slot, cfg)
+    out = np.empty(K.N_OUT)
+    ex, ey, et, ep = _NO_EVENTS if events is None else events
+    K.robust_slot_kernel(theta, rho, t, polarity, _NO_WEIGHT if weight is None else weight,
+                         t0, ex, ey, et, ep, events_t0, slot, kernel_params(cfg), trk, out)
+    pole = None
+    if out[K.O_POLE]:
+        pole = (float(out[K.O_THETA]), float(out[K.O_WIDTH]), float(out[K.O_OFFSET]),
+                int(out[K.O_EDGES]))
+    return pole, _track_of(out, track, cov, slot, cfg)

@@ -6,6 +6,7 @@ The stage objects are the very ones the online loop uses (:mod:`eventkit.snn`,
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import time
@@ -24,6 +25,7 @@ from eventkit.importers import detect_format, open_source
 from eventkit.perception import GROUP_DTYPES, Perception, default_configs
 from eventkit.recording import Recording
 from eventkit.replayfile import open_replay  # noqa: F401  (re-exported: its old home)
+from pipelines.replay_windows import Read, detected, window_reads
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -80,9 +82,15 @@ class EventInput:
 
     def windows(self, window_us: int) -> Iterator[tuple[np.ndarray, int]]:
         """Yield ``(events, until)``: the stream is complete before ``until`` µs."""
+        for events, windows in self.reads(window_us):
+            for until, a, b in windows:
+                yield events[a:b], until
+
+    def reads(self, window_us: int) -> Iterator[Read]:
+        """The windows of :meth:`windows` as they are read (a recording's many at a time,
+        :func:`pipelines.replay_windows.window_reads`)."""
         if self._rec is not None:
-            for start, events in self._rec.iter_time_windows(window_us):
-                yield events, start + window_us
+            yield from window_reads(self._rec, window_us)
             return
         t_offset = None
         for chunk in self._src.chunks():
@@ -91,7 +99,7 @@ class EventInput:
             chunk = chunk.copy()
             t_offset = int(chunk["t"][0]) if t_offset is None else t_offset
             chunk["t"] -= t_offset
-            yield chunk, int(chunk["t"][-1])
+            yield chunk, [(int(chunk["t"][-1]), 0, len(chunk))]
 
     def head_samples(self, t0: int, t1: int) -> tuple[np.ndarray, np.ndarray]:
         """Head-angle samples with ``t0 <= t <= t1`` and the one before (none for imports)."""
@@ -231,14 +239,15 @@ def _replay(source: EventInput, chain: Perception, configs, stage, target, force
         with tqdm(total=source.n_events, desc=f"replay {source.path.name}", unit="ev",
                   unit_scale=True, disable=None if progress is None else not progress) as bar:
             t_prev = 0
-            for events, until in source.windows(window_us):
-                head_t, head_angle = source.head_samples(t_prev, until)
-                _write(out, chain.process(events, until=until, head_t_us=head_t,
-                                          head_angle_rad=head_angle), counts)
-                t_prev = until
-                n_events += len(events)
-                t_last = int(events["t"][-1]) if len(events) else t_last
-                bar.update(len(events))
+            with contextlib.closing(detected(source.reads(window_us), chain)) as windows:
+                for events, until, lines in windows:
+                    head_t, head_angle = source.head_samples(t_prev, until)
+                    _write(out, chain.downstream(lines, events, until=until, head_t_us=head_t,
+                                                 head_angle_rad=head_angle), counts)
+                    t_prev = until
+                    n_events += len(events)
+                    t_last = int(events["t"][-1]) if len(events) else t_last
+                    bar.update(len(events))
         head_t, head_angle = source.head_samples(t_prev, np.iinfo(np.int64).max)
         _write(out, chain.finish(head_t_us=head_t, head_angle_rad=head_angle), counts)
         if head is not None:
