@@ -15,10 +15,11 @@ from eventkit._linalg import solve_small
 
 
 @numba.njit(cache=True, nogil=True)
-def _row(x, xm, omega, k, out):
-    """The design row ``[1, x − x̄, sin ωx, cos ωx, sin 2ωx, cos 2ωx][:k]``."""
+def _row(x, s, sm, omega, k, out):
+    """The design row ``[1, s − s̄, sin ωx, cos ωx, sin 2ωx, cos 2ωx][:k]`` (``s`` the line's
+    crawl time, ``x`` the gait's clock)."""
     out[0] = 1.0
-    out[1] = x - xm
+    out[1] = s - sm
     if k > 2:
         out[2] = math.sin(omega * x)
         out[3] = math.cos(omega * x)
@@ -27,16 +28,16 @@ def _row(x, xm, omega, k, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _wls(x, w, keep, omega, k):
+def _wls(x, s, w, keep, omega, k):
     """Weighted (``w⁴``) least squares of ``1/w`` on the design; ``(coef, ok)`` with
-    ``coef[0]`` the value at ``x = 0`` and ``coef[1]`` the slope."""
+    ``coef[0]`` the value at ``s = 0`` and ``coef[1]`` the slope."""
     sw = 0.0
     sx = 0.0
     for i in range(x.shape[0]):
         if keep[i]:
             wt = w[i] ** 4
             sw += wt
-            sx += wt * x[i]
+            sx += wt * s[i]
     coef = np.zeros(k)
     if not sw > 0:
         return coef, False
@@ -48,7 +49,7 @@ def _wls(x, w, keep, omega, k):
         if not keep[i]:
             continue
         wt = w[i] ** 4
-        _row(x[i], xm, omega, k, row)
+        _row(x[i], s[i], xm, omega, k, row)
         y = 1.0 / w[i]
         for p in range(k):
             for q in range(k):
@@ -67,19 +68,22 @@ def _wls(x, w, keep, omega, k):
 
 
 @numba.njit(cache=True, nogil=True)
-def fit_kernel(t_us, w, outlier_px, omega):
+def fit_kernel(t_us, w, outlier_px, omega, lag_us):
     """``(alpha, beta, keep, ok)``: see :func:`eventkit.depth.robust_fit`."""
     n = t_us.shape[0]
     k = 6 if omega > 0 else 2
     x = np.empty(n)
+    s = np.empty(n)
     keep = np.empty(n, np.bool_)
+    s_last = max(t_us[n - 1] - lag_us, 0.0)
     for i in range(n):
         x[i] = (t_us[i] - t_us[n - 1]) * 1e-6
+        s[i] = (max(t_us[i] - lag_us, 0.0) - s_last) * 1e-6
         keep[i] = np.isfinite(w[i]) and w[i] > 0
     need = 3 + (k - 2)
     if keep.sum() < need:
         return np.nan, np.nan, keep, False
-    coef, ok = _wls(x, w, keep, omega, k)
+    coef, ok = _wls(x, s, w, keep, omega, k)
     if not ok:
         return np.nan, np.nan, keep, False
     # residuals in px: the fitted width against the measured one
@@ -88,8 +92,8 @@ def fit_kernel(t_us, w, outlier_px, omega):
     for i in range(n):
         if not keep[i]:
             continue
-        _row(x[i], 0.0, omega, k, row)
-        f = coef[0] + coef[1] * x[i]
+        _row(x[i], s[i], 0.0, omega, k, row)
+        f = coef[0] + coef[1] * s[i]
         for p in range(2, k):
             f += coef[p] * row[p]
         if f != 0.0:
@@ -104,7 +108,7 @@ def fit_kernel(t_us, w, outlier_px, omega):
         keep[i] = abs(resid[i]) <= outlier_px * scale
     if keep.sum() < need:
         return np.nan, np.nan, keep, False
-    coef, ok = _wls(x, w, keep, omega, k)
+    coef, ok = _wls(x, s, w, keep, omega, k)
     if not ok:
         return np.nan, np.nan, keep, False
     alpha, beta = coef[0], coef[1]

@@ -334,7 +334,7 @@ def _report_pair(c, trk, alive, slot, params, out):
         out[O_ACTION] = UPDATE
     out[O_MID0], out[O_MID1] = col_mid, mid1
     out[O_STRENGTH], out[O_TRACK_THETA] = c[_STR], c[_TH]
-    out[O_POLE], out[O_THETA], out[O_WIDTH], out[O_OFFSET] = 1.0, c[_TH], out[O_X0], col
+    out[O_POLE], out[O_THETA], out[O_WIDTH], out[O_OFFSET] = 1.0, c[_TH], width, col
     out[O_EDGES] = 2.0
 
 

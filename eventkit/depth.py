@@ -69,11 +69,22 @@ class DepthConfig:
     :func:`robust_fit`). The recorder sets it from its gait calibration unless
     ``--set depth.period_s=...`` says otherwise; 0 (a recording without a gait) fits the
     line alone."""
+    start_lag_s: float = 0.0
+    """Robust: the gait's start-up delay, s (ours): a crawl from rest at ``t = 0`` has covered
+    ``v·(t − start_lag_s)`` once its first period is over, so the fit's line runs on the
+    crawl time ``max(t − start_lag_s, 0)`` instead of ``t`` and the detections of the first
+    period join the fit (times count from the gait's start, a recording's ``t = 0``). The
+    recorder sets it from its gait calibration (the time-axis intercept of the calibration
+    crawl's steady displacement: 1.80 s for the default gait) unless
+    ``--set depth.start_lag_s=...`` says otherwise; 0 (a recording without a gait) fits
+    against ``t``."""
     settle_s: float = 0.0
     """Robust: detections within this many seconds of the first one stay out of the fit
-    (ours). The recorder sets it to one gait period from its calibration: in the gait's
-    first period the head gains only 0.06–0.1 m of the 0.12–0.16 m that the steady speed
-    predicts (paper cases), so that a fit over it takes the slow start for a far pole."""
+    (ours; 0: none). An alternative to :attr:`start_lag_s` for a start whose delay is not
+    known: in the gait's first period the head gains only 0.06–0.1 m of the 0.12–0.16 m
+    that the steady speed predicts (paper cases), and a fit against ``t`` over it takes the
+    slow start for a far pole. The recorder leaves it at 0 and models the start instead
+    (one period out of the fit left the first 2–2.5 m estimates 12–17 % off, docs/algorithms.md)."""
     fov_deg: float = 65.0
     """Horizontal field of view, deg (for the bearing; the camera's)."""
     sensor_width: int = 128
@@ -93,7 +104,8 @@ class DepthConfig:
     before refitting (ours; a wrong pairing gives a wrong width)."""
 
     def __post_init__(self) -> None:
-        check_numbers("depth", self, ["gate_frac", "recent_s", "period_s", "settle_s"])
+        check_numbers("depth", self, ["gate_frac", "recent_s", "period_s", "settle_s",
+                                      "start_lag_s"])
         for name in ("speed_m_s", "window_s", "outlier_px"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
@@ -185,7 +197,7 @@ def robust_distance(t_us, w, speed_m_s, *, outlier_px=3.0):
     return d if math.isfinite(d) else math.nan
 
 
-def robust_fit(t_us, w, *, outlier_px=3.0, period_s=0.0):
+def robust_fit(t_us, w, *, outlier_px=3.0, period_s=0.0, start_lag_s=0.0):
     """:func:`robust_fit_reference` by its numba kernel (same arguments and result).
 
     Examples
@@ -198,12 +210,14 @@ def robust_fit(t_us, w, *, outlier_px=3.0, period_s=0.0):
     """
     omega = 2 * math.pi / period_s if period_s > 0 else 0.0
     alpha, beta, keep, ok = fit_kernel(np.asarray(t_us, np.float64),
-                                       np.asarray(w, np.float64), float(outlier_px), omega)
+                                       np.asarray(w, np.float64), float(outlier_px), omega,
+                                       float(start_lag_s) * 1e6)
     return (float(alpha), float(beta), keep) if ok else None
 
 
-def robust_fit_reference(t_us, w, *, outlier_px=3.0, period_s=0.0):
-    """The weighted line ``1/w = α + β·(t − t_last)`` (t in s) with outliers refused.
+def robust_fit_reference(t_us, w, *, outlier_px=3.0, period_s=0.0, start_lag_s=0.0):
+    """The weighted line ``1/w = α + β·(s − s_last)`` with outliers refused, ``s`` the crawl
+    time ``max(t − start_lag_s, 0)`` (t in s; :attr:`DepthConfig.start_lag_s`).
 
     With ``period_s > 0`` the fit also holds the gait's first two harmonics,
     ``+ Σ_k a_k·sin(kωt) + b_k·cos(kωt)``, ``ω = 2π/period_s``, ``k = 1, 2``, so that the
@@ -220,18 +234,20 @@ def robust_fit_reference(t_us, w, *, outlier_px=3.0, period_s=0.0):
     w = np.asarray(w, np.float64)
     keep = np.isfinite(w) & (w > 0)
     x = (t - t[-1]) * 1e-6
+    lag_us = float(start_lag_s) * 1e6
+    crawl = (np.maximum(t - lag_us, 0.0) - max(t[-1] - lag_us, 0.0)) * 1e-6
     harmonics = _harmonics(x, period_s)
     if keep.sum() < 3 + harmonics.shape[1]:
         return None
     for it in range(2):
-        ab = _wls(x[keep], 1.0 / w[keep], w[keep] ** 4, harmonics[keep])
+        ab = _wls(crawl[keep], 1.0 / w[keep], w[keep] ** 4, harmonics[keep])
         if ab is None:
             return None
         if it == 1:
             break
         # residuals in px: the fitted width against the measured one
         with np.errstate(divide="ignore", invalid="ignore"):
-            fit_w = 1.0 / (ab[0] + ab[1] * x + harmonics @ ab[2:])
+            fit_w = 1.0 / (ab[0] + ab[1] * crawl + harmonics @ ab[2:])
             resid = np.where(keep & np.isfinite(fit_w) & (fit_w > 0), w - fit_w, np.inf)
         finite = np.isfinite(resid)
         scale = max(1.4826 * float(np.median(np.abs(resid[finite]))), 0.1) if finite.any() \
@@ -432,7 +448,8 @@ class DepthEstimator:
         speed = cfg.speed_m_s * math.cos(float(np.mean(phis)))  # along the line of sight
         widths = np.array(st.w[i0:]) * np.cos(phis) ** 2       # fW / D: no swing left
         ts = np.array(st.t[i0:])
-        fit = robust_fit(ts, widths, outlier_px=cfg.outlier_px, period_s=cfg.period_s)
+        fit = robust_fit(ts, widths, outlier_px=cfg.outlier_px, period_s=cfg.period_s,
+                         start_lag_s=cfg.start_lag_s)
         if fit is None:
             return d_paper, math.nan
         alpha, beta, keep = fit
@@ -441,7 +458,9 @@ class DepthEstimator:
         if cfg.recent_s > 0 and recent.any():
             # Eq. 3 with the fitted scale f·W = −v/β and the latest widths, at their mean
             # time, moved on to now at the approach speed (ours)
-            lag_s = (t - float(np.mean(ts[recent]))) * 1e-6
+            lag_us = cfg.start_lag_s * 1e6
+            lag_s = (max(t - lag_us, 0.0) - float(np.mean(np.maximum(ts[recent] - lag_us, 0.0)))
+                     ) * 1e-6
             dist = -speed / beta * float(np.mean(1.0 / widths[recent])) - speed * lag_s
         if not math.isfinite(dist):
             return d_paper, math.nan

@@ -14,10 +14,11 @@ docs/algorithms.md for the measurements behind each step. Per slot:
    has a consistent pair (column within ``gate_column_px·√gap`` of its prediction, width
    within 3σ of its filtered width plus 20 %) at least ``track_preference`` as strong: then
    that one, so that a flicker of clutter does not steal the pole.
-4. The width is filtered by a constant-rate Kalman filter whose process noise grows with
-   the width (``width_process``, relative per slot) against a measurement noise of
-   ``width_noise_px``: a far pole's 4 px width is averaged over many slots, a near pole's
-   fast-changing 40 px width follows its measurements.
+4. The track's width is filtered by a constant-rate Kalman filter whose process noise
+   grows with the width (``width_process``, relative per slot) against a measurement noise
+   of ``width_noise_px``. The filtered width gates the next pairs and stands in where no
+   width is measured (steps 5, 6); a pair is reported with its own measured width, whose
+   errors, unlike the filter's, are independent from slot to slot.
 5. One edge in view (``single_edge``): when the track's prediction puts one edge outside
    the sensor and a line lies within the gate of the other edge, the pole is reported from
    that edge and the track's width, with ``edges = 1``.
@@ -335,7 +336,9 @@ def _report_pair(c: np.ndarray, track: Track | None, slot: int, cfg: PoleConfig)
     track.mid = mid
     track.strength = float(c[_STR])
     track.theta = float(c[_TH])
-    return (float(c[_TH]), float(track.width[0]), col, 2), track
+    # the slot's own width, not the filter's: its errors are independent from slot to
+    # slot, which the depth fit needs (docs/algorithms.md, pole step 5)
+    return (float(c[_TH]), width, col, 2), track
 
 
 # --------------------------------------------------------------------------------------

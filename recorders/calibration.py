@@ -40,7 +40,7 @@ lateral_offsets = lateral_line
 
 def _key(config: SimConfig, duration_s: float, settle_s: float) -> str:
     text = json.dumps({"sim": dataclasses.asdict(config), "duration_s": duration_s,
-                       "settle_s": settle_s, "version": 4}, sort_keys=True, default=str)
+                       "settle_s": settle_s, "version": 5}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -53,6 +53,7 @@ def run_calibration(config: SimConfig, *, duration_s: float = 40.0,
     dt = config.control_dt
     n_settle = int(round(settle_s / dt))
     ts, xy, angle = [], [], []
+    start_xy = np.array(sim.camera_pos[:2], np.float64)
     for i in range(int(round((settle_s + duration_s) / dt))):
         tick = sim.step(0)
         theta = head.update(tick.head_yaw, dt)
@@ -70,6 +71,7 @@ def run_calibration(config: SimConfig, *, duration_s: float = 40.0,
     model = fit_camera_offset_model(angle[shift:], lateral[shift:], angle[:-shift])
     xy = np.asarray(xy)
     speed = float(np.linalg.norm(xy[-1] - xy[0]) / ((t[-1] - t[0]) * 1e-6))
+    lag = start_lag_s(t, xy, start_xy)
     turn_rate = _turn_rate_deg_s(sim, period_s)
     return {"frequency_hz": float(motion.frequency_hz), "amplitude_m": float(motion.amplitude_m),
             "period_s": period_s, "turn_rate_deg_s": turn_rate,
@@ -77,9 +79,36 @@ def run_calibration(config: SimConfig, *, duration_s: float = 40.0,
             "model_lag_s": shift * dt, "model_rms_m": float(model.rms_residual_m),
             "eq5_a": float(plain.a), "eq5_b": float(plain.b),
             "eq5_rms_m": float(plain.rms_residual_m), "speed_m_s": speed,
+            "start_lag_s": lag,
             "duration_s": duration_s, "settle_s": settle_s,
             "t": t[::10].tolist(), "lateral": lateral[::10].tolist(),
             "reconstructed": np.asarray(motion.reconstructed)[::10].tolist()}
+
+
+def start_lag_s(t_us: np.ndarray, xy: np.ndarray, start_xy: np.ndarray) -> float:
+    """The gait's start-up delay: when a steady crawl at the measured speed would have had
+    to start to be where the crawl is (the time-axis intercept of its displacement), s.
+
+    Parameters
+    ----------
+    t_us : (N,) int ndarray
+        Times of the steady part of the crawl (after the settling), µs from the gait's start.
+    xy : (N, 2) float ndarray
+        The camera's position at those times, m.
+    start_xy : (2,) float ndarray
+        Its position at rest, before the gait started, m.
+
+    Examples
+    --------
+    >>> t = np.arange(10, 50) * 1_000_000           # steady from 10 s on, 0.04 m/s ...
+    >>> xy = np.stack([0.04 * (t * 1e-6 - 1.75), np.zeros(t.size)], axis=1)
+    >>> round(start_lag_s(t, xy, np.zeros(2)), 6)   # ... as if it had started at 1.75 s
+    1.75
+    """
+    u = xy[-1] - xy[0]
+    u = u / np.linalg.norm(u)
+    slope, intercept = np.polyfit(t_us * 1e-6, (xy - start_xy) @ u, 1)
+    return float(-intercept / slope)
 
 
 TURN_S = (4.0, 12.0)

@@ -85,7 +85,7 @@ CALIBRATED = {"control.model_a": "model_a", "control.model_b": "model_b",
               "control.model_c": "model_c", "control.model_lag_s": "model_lag_s",
               "control.period_s": "period_s", "control.turn_rate_deg_s": "turn_rate_deg_s",
               "depth.speed_m_s": "speed_m_s", "depth.period_s": "period_s",
-              "depth.settle_s": "period_s"}
+              "depth.start_lag_s": "start_lag_s"}
 """Settings the gait calibration provides: ``section.field`` -> the calibration's key."""
 
 

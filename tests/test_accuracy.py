@@ -6,11 +6,11 @@ so that the gap stays visible and a fix shows as an unexpected pass:
 
 | metric | target | case 1 | case 2 |
 | --- | --- | --- | --- |
-| `pole_good_rate` (column ±2 px, width ±max(1 px, 10 %)) | ≥ 0.90 | 0.932 | 0.943 |
-| `pole_good_near_rate` (true width > 20 px) | ≥ 0.80 | 0.94 | 0.98 |
-| reached, command switches | reached, ≤ 6 | yes, 4 | yes, 6 |
-| robust depth, median relative error, 2.5 → 0.5 m | ≤ 5 % | 3.7 % | 2.7 % |
-| robust depth, worst 0.5 m bin | ≤ 10 % | 17 % (2–2.5 m), 10.3 % (1.5–2 m) | 12 % (2–2.5 m) |
+| `pole_good_rate` (column ±2 px, width ±max(1 px, 10 %)) | ≥ 0.90 | 0.934 | 0.955 |
+| `pole_good_near_rate` (true width > 20 px) | ≥ 0.80 | 0.94 | 0.97 |
+| reached, command switches | reached, ≤ 6 | yes, 4 | yes, 4 |
+| robust depth, median relative error, 2.5 → 0.5 m | ≤ 5 % | 2.3 % | 1.6 % |
+| robust depth, worst 0.5 m bin | ≤ 10 % | 8.4 % (2–2.5 m) | 4.7 % (1.5–2 m) |
 | head-motion frequency vs the gait's | within 2 % | 0.2 % | 0.4 % |
 | replayed commands equal the online ones | identical | yes | yes |
 """
@@ -73,12 +73,7 @@ def test_robust_depth_over_the_approach(metrics, scene):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scene", [
-    pytest.param(s, marks=pytest.mark.xfail(
-        strict=True, reason="reached: 2-2.5 m bin 17 % / 12 % (case 1 / 2), case 1's "
-                            "1.5-2 m 10.3 %, the others <= 3.5 %: the first estimates, 7 s "
-                            "in, rest on a 0.3 px growth of a 4 px width"))
-    for s in SCENES])
+@pytest.mark.parametrize("scene", SCENES)
 def test_robust_depth_in_every_bin(metrics, scene):
     errors = bin_errors(metrics[scene])
     assert all(e <= 0.10 for e in errors.values()), errors
@@ -90,7 +85,7 @@ def test_eq4_is_reported_and_robust_is_far_better(metrics, scene):
     m = metrics[scene]
     paper = m["depth_paper_approach_rel_err_median"]
     robust = m["depth_robust_approach_rel_err_median"]
-    assert 0 < paper <= 1.0  # Eq. 4 as worded: measured 85 % (noise on integer-ish widths)
+    assert 0 < paper <= 1.0  # Eq. 4 as worded: measured 81-84 % (noise on small widths)
     assert robust < 0.25 * paper
 
 

@@ -172,6 +172,23 @@ def test_settle_keeps_the_first_detections_out_of_the_fit():
     assert np.nanmax(np.abs(polluted[ok] - d[ok]) / d[ok]) > 0.01
 
 
+def test_start_lag_puts_the_first_period_into_the_fit():
+    """A crawl that starts 1.8 s late: the pole stays at 2.5 m until then and comes at V after
+    it. With the lag the fit's crawl time is ``max(t − lag, 0)`` and the estimates, from the
+    first ``min_span_s`` on, are the true depths; fitted against ``t`` they are not."""
+    lag = 1.8
+    t = np.arange(0, 30_000_000, 50_000)
+    d = 2.5 - V * np.maximum(t * 1e-6 - lag, 0.0)
+    w = F_PX * POLE_M / d
+    out = DepthEstimator(DepthConfig(start_lag_s=lag)).process(poles(t, w))
+    ok = np.isfinite(out["distance_robust"])
+    assert ok[t >= 4_050_000].all() and not ok[t < 4_000_000].any()
+    np.testing.assert_allclose(out["distance_robust"][ok], d[ok], rtol=1e-5)  # float32 widths
+    plain = DepthEstimator().process(poles(t, w))["distance_robust"]
+    late = ok & (t < 8_000_000)
+    assert np.nanmin(np.abs(plain[late] - d[late]) / d[late]) > 0.05
+
+
 def test_chunking_input_untouched_no_shared_memory_pickles():
     t, d, w = approach(0.3)
     p = poles(t, w)
@@ -208,6 +225,7 @@ def test_rejects_bad_input():
     (dict(window_s=-1), "window_s"), (dict(min_points=2), "min_points"),
     (dict(min_span_s=20), "min_span_s"), (dict(outlier_px=0), "outlier_px"),
     (dict(period_s=-1.0), "period_s"), (dict(settle_s=math.nan), "settle_s"),
+    (dict(start_lag_s=-0.5), "start_lag_s"),
 ])
 def test_config_validation(kw, name):
     with pytest.raises(ConfigError, match=name):
@@ -227,10 +245,12 @@ def test_fit_kernel_equals_the_numpy_reference(seed):
     w = (4 + grow * t * 1e-6 + 0.3 * np.sin(2 * np.pi * t * 1e-6 / 3.125)
          + rng.normal(0, rng.uniform(0.01, 0.5), n))
     w[rng.random(n) < 0.1] = rng.choice([2.0, np.nan, -1.0])
+    lag = float(rng.choice([0.0, 1.8, 25.0]))  # none, the gait's, longer than the window
     for period in (0.0, 3.125):
         for outlier in (3.0, 1.0):
-            fast = robust_fit(t, w, outlier_px=outlier, period_s=period)
-            ref = robust_fit_reference(t, w, outlier_px=outlier, period_s=period)
+            kw = dict(outlier_px=outlier, period_s=period, start_lag_s=lag)
+            fast = robust_fit(t, w, **kw)
+            ref = robust_fit_reference(t, w, **kw)
             assert (fast is None) == (ref is None)
             if ref is not None:
                 np.testing.assert_allclose(fast[:2], ref[:2], rtol=1e-8)

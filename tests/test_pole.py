@@ -504,3 +504,18 @@ def test_line_stats_kernel_equals_the_numpy_reference(seed):
                             strict=True):
         np.testing.assert_allclose(column, ref[name], rtol=1e-12, atol=1e-6)
     assert ref.dtype == LINE_DTYPE
+
+
+def test_a_pair_is_reported_with_its_own_width_not_the_filters():
+    """The track filters the width (for gating and the one-edge reports), but a measured
+    pair reports the width it measured: a 6 px track meets a 9 px pair."""
+    import eventkit.pole_robust as pr
+
+
+    cfg = PoleConfig()
+    track = pr.new_track(0, 60.0, 0.0, 6.0, cfg)
+    c = np.zeros(len(pr.CAND_FIELDS))
+    c[[pr._TH, pr._W, pr._COL, pr._STR, pr._TMID]] = 90.0, 9.0, 60.0, 40.0, cfg.slot_us / 2
+    (_, width, _, edges), after = pr._report_pair(c, track, 1, cfg)
+    assert (width, edges) == (9.0, 2)
+    assert 6.0 < after.width[0] < 9.0    # the filter moved toward the measurement, not to it
