@@ -25,7 +25,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from eventkit.cli import main
 from eventkit.config import apply_overrides
 from eventkit.errors import ConfigError, OutputBusyError, OutputExistsError
 from eventkit.events import make_events
@@ -62,16 +61,6 @@ def _cli(*args, limit_bytes: int | None = None, **kw) -> subprocess.CompletedPro
     return subprocess.run([sys.executable, "-m", "eventkit", *map(str, args)],
                           capture_output=True, text=True, env=ENV, timeout=300,
                           preexec_fn=limit if limit_bytes is not None else None, **kw)
-
-
-def _main(capsys, *argv) -> tuple[int, str, str]:
-    """The CLI in this process (fast): exit status, stdout, stderr."""
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:
-        rc = e.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def _assert_one_line_error(rc: int, stderr: str, *needles: str) -> None:
@@ -112,15 +101,15 @@ def test_a_second_writer_is_refused_even_with_force_and_the_first_finishes(tmp_p
     assert _listing(tmp_path) == ["same.h5"]  # the refused writer left nothing either
 
 
-def test_the_cli_refuses_a_second_writer_in_one_line(tmp_path, capsys):
+def test_the_cli_refuses_a_second_writer_in_one_line(tmp_path, run_cli):
     src, out = _npy(tmp_path / "big.npy", 1000), tmp_path / "same.h5"
     first = RecordingWriter(out, width=128, height=128, source="test", t_offset=0)
-    rc, _, err = _main(capsys, "convert", src, out, "--width", 128, "--height", 128,
+    rc, _, err = run_cli("convert", src, out, "--width", 128, "--height", 128,
                        "--force")
     _assert_one_line_error(rc, err, "same.h5.partial", "another eventkit process")
     first.append(_events(500))
     first.close()
-    rc, out_text, _ = _main(capsys, "info", out, "--json")
+    rc, out_text, _ = run_cli("info", out, "--json")
     assert rc == 0 and json.loads(out_text)["events"] == 500
 
 
@@ -137,16 +126,16 @@ def _killed_writer(out: Path) -> None:
     """)], check=True, env=ENV)
 
 
-def test_a_partial_left_by_a_killed_writer_is_kept_unless_force(tmp_path, capsys):
+def test_a_partial_left_by_a_killed_writer_is_kept_unless_force(tmp_path, run_cli):
     src, out = _npy(tmp_path / "in.npy", 1000), tmp_path / "out.h5"
     _killed_writer(out)
     left = partial_path(out)
     with Recording(left) as rec:
         assert len(rec) == 100 and not rec.complete
-    rc, _, err = _main(capsys, "convert", src, out, "--width", 128, "--height", 128)
+    rc, _, err = run_cli("convert", src, out, "--width", 128, "--height", 128)
     _assert_one_line_error(rc, err, "killed", "--force")
     assert left.exists()
-    rc, _, err = _main(capsys, "convert", src, out, "--width", 128, "--height", 128,
+    rc, _, err = run_cli("convert", src, out, "--width", 128, "--height", 128,
                        "--force")
     assert rc == 0, err
     assert _listing(tmp_path) == ["in.npy", "out.h5"]
@@ -160,7 +149,7 @@ def test_a_partial_left_by_a_killed_writer_is_kept_unless_force(tmp_path, capsys
 # --- 2. an output that is the input ---------------------------------------------------------
 @pytest.mark.parametrize("shape", ["partial", "same", "symlink", "hardlink", "out-symlink",
                                    "dot-slash"])
-def test_an_output_that_is_the_input_is_refused_and_the_input_kept(tmp_path, capsys,
+def test_an_output_that_is_the_input_is_refused_and_the_input_kept(tmp_path, run_cli,
                                                                    monkeypatch, shape):
     monkeypatch.chdir(tmp_path)
     rec = _recording(tmp_path / "run.h5")
@@ -181,28 +170,28 @@ def test_an_output_that_is_the_input_is_refused_and_the_input_kept(tmp_path, cap
     else:
         src, out = Path("run.h5"), Path("./run.h5")
     before, digest = _listing(tmp_path), _digest(src)
-    rc, _, err = _main(capsys, "convert", src, out, "--force")
+    rc, _, err = run_cli("convert", src, out, "--force")
     _assert_one_line_error(rc, err, "would destroy the input")
     assert _listing(tmp_path) == before and _digest(src) == digest
 
 
 # --- 3. batch replay of inputs that share a name --------------------------------------------
-def test_replay_refuses_inputs_that_would_write_the_same_output(tmp_path, capsys):
+def test_replay_refuses_inputs_that_would_write_the_same_output(tmp_path, run_cli):
     for folder in ("a", "b"):
         (tmp_path / folder).mkdir()
         _recording(tmp_path / folder / "x.h5")
     out = tmp_path / "o"
-    rc, _, err = _main(capsys, "replay", tmp_path / "a/x.h5", tmp_path / "b/x.h5",
+    rc, _, err = run_cli("replay", tmp_path / "a/x.h5", tmp_path / "b/x.h5",
                        "--out", out)
     _assert_one_line_error(rc, err, "a/x.h5", "b/x.h5", "x.replay.h5")
     assert not out.exists()
-    rc, _, err = _main(capsys, "replay", tmp_path / "a/x.h5", tmp_path / "a/x.h5")
+    rc, _, err = run_cli("replay", tmp_path / "a/x.h5", tmp_path / "a/x.h5")
     _assert_one_line_error(rc, err, "both be replayed into")
     # x.replay.h5 is the output of x.h5 and an input too: one would destroy the other
     shutil.copy(tmp_path / "a/x.h5", tmp_path / "a/x.replay.h5")
-    rc, _, err = _main(capsys, "replay", tmp_path / "a/x.h5", tmp_path / "a/x.replay.h5")
+    rc, _, err = run_cli("replay", tmp_path / "a/x.h5", tmp_path / "a/x.replay.h5")
     _assert_one_line_error(rc, err, "is also the replay output")
-    rc, _, err = _main(capsys, "replay", tmp_path / "a/x.h5", "--out", tmp_path / "a/x.h5",
+    rc, _, err = run_cli("replay", tmp_path / "a/x.h5", "--out", tmp_path / "a/x.h5",
                        "--force")
     _assert_one_line_error(rc, err, "would destroy the input")
     assert _listing(tmp_path / "a") == ["x.h5", "x.replay.h5"]
@@ -326,8 +315,8 @@ def test_replay_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path):
 
 
 # --- 6. record errors after the writer exists -----------------------------------------------
-def test_record_validates_its_settings_before_the_output_exists(tmp_path, capsys):
-    rc, _, err = _main(capsys, "record", "--duration", 1, "--out", tmp_path / "r.h5",
+def test_record_validates_its_settings_before_the_output_exists(tmp_path, run_cli):
+    rc, _, err = run_cli("record", "--duration", 1, "--out", tmp_path / "r.h5",
                        "--set", "record.max_frame_us=-5")
     _assert_one_line_error(rc, err, "record.max_frame_us=-5", "> 0")
     assert _listing(tmp_path) == []
@@ -359,17 +348,17 @@ BAD_RECORD_ARGS = {
 
 
 @pytest.mark.parametrize("case", sorted(BAD_RECORD_ARGS))
-def test_bad_record_arguments_are_one_line_and_leave_nothing(tmp_path, capsys, case):
+def test_bad_record_arguments_are_one_line_and_leave_nothing(tmp_path, run_cli, case):
     args, needle = BAD_RECORD_ARGS[case]
-    rc, _, err = _main(capsys, "record", "--out", tmp_path / "r.h5", "--duration", 1, *args)
+    rc, _, err = run_cli("record", "--out", tmp_path / "r.h5", "--duration", 1, *args)
     _assert_one_line_error(rc, err, needle)
     assert _listing(tmp_path) == []
 
 
 @pytest.mark.parametrize("address", ["not a url", "foo://x:1"])
-def test_a_malformed_scheduler_address_is_one_line(tmp_path, capsys, address):
+def test_a_malformed_scheduler_address_is_one_line(tmp_path, run_cli, address):
     rec = _recording(tmp_path / "run.h5", 100)
-    rc, _, err = _main(capsys, "replay", rec, "--out", tmp_path / "o", "--executor", "dask",
+    rc, _, err = run_cli("replay", rec, "--out", tmp_path / "o", "--executor", "dask",
                        "--scheduler", address)
     _assert_one_line_error(rc, err, f"--scheduler {address}", "tcp://HOST")
     assert _listing(tmp_path) == ["run.h5"]
@@ -416,12 +405,12 @@ def test_a_batch_with_a_file_name_that_is_not_utf8_replays_and_prints_it(tmp_pat
 
 # --- 13. bench and pipes --------------------------------------------------------------------
 @pytest.mark.parametrize("events", ["-5", "0", "many"])
-def test_bench_refuses_a_count_that_is_not_positive(capsys, events):
-    rc, _, err = _main(capsys, "bench", "io", "--events", events)
+def test_bench_refuses_a_count_that_is_not_positive(run_cli, events):
+    rc, _, err = run_cli("bench", "io", "--events", events)
     _assert_one_line_error(rc, err, "--events")
 
 
-def test_bench_save_into_a_folder_fails_before_the_run(tmp_path, capsys, monkeypatch):
+def test_bench_save_into_a_folder_fails_before_the_run(tmp_path, run_cli, monkeypatch):
     import eventkit.benchmarks
 
     def never(*args, **kwargs):
@@ -429,7 +418,7 @@ def test_bench_save_into_a_folder_fails_before_the_run(tmp_path, capsys, monkeyp
 
     monkeypatch.setattr(eventkit.benchmarks, "run_benchmarks", never)
     (tmp_path / "rows.json").mkdir()
-    rc, _, err = _main(capsys, "bench", "io", "--events", 1000, "--save",
+    rc, _, err = run_cli("bench", "io", "--events", 1000, "--save",
                        tmp_path / "rows.json")
     _assert_one_line_error(rc, err, "--save", "is a directory")
 
