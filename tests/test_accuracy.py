@@ -13,6 +13,9 @@ so that the gap stays visible and a fix shows as an unexpected pass:
 | robust depth, worst 0.5 m bin | ≤ 10 % | 8.4 % (2–2.5 m) | 4.7 % (1.5–2 m) |
 | head-motion frequency vs the gait's | within 2 % | 0.2 % | 0.4 % |
 | replayed commands equal the online ones | identical | yes | yes |
+
+With the realistic DVS (paper case 1, seed 0): reached, 4 switches, depth bins 1.4 / 2.5 /
+5.6 / 6.0 %.
 """
 
 from __future__ import annotations
@@ -95,3 +98,26 @@ def test_head_motion_frequency_and_replay_agreement(metrics, scene):
     m = metrics[scene]
     assert abs(m["headmotion_frequency_rel_err"]) <= 0.02
     assert m["control_identical"] and m["control_agreement"] == 1.0
+
+
+@pytest.fixture(scope="module")
+def realistic_case1(tmp_path_factory):
+    """Paper case 1 recorded with the realistic DVS (noise, threshold mismatch, refractory
+    period; seed 0), replayed: the depth and steering targets must not depend on the clean
+    emulator (measured: bins 1.4 / 2.5 / 5.6 / 6.0 %, 4 switches)."""
+    from recorders.loop import RecordConfig, record
+
+    out = tmp_path_factory.mktemp("realistic")
+    path = out / "paper-case1-realistic.h5"
+    record(RecordConfig(scene="paper-case1", seed=0, duration_s=120, dvs="realistic"), path,
+           progress=False)
+    return recording_metrics(path, replay_file(path, stage="all", out=out).output)
+
+
+@pytest.mark.slow
+def test_depth_and_steering_hold_with_the_realistic_dvs(realistic_case1):
+    m = realistic_case1
+    assert m["reached"] and m["control_switches"] <= 6
+    assert m["depth_robust_approach_rel_err_median"] <= 0.05
+    errors = bin_errors(m)
+    assert all(e <= 0.10 for e in errors.values()), errors
