@@ -29,8 +29,9 @@ def _row(x, s, sm, omega, k, out):
 
 @numba.njit(cache=True, nogil=True)
 def _wls(x, s, w, keep, omega, k):
-    """Weighted (``w⁴``) least squares of ``1/w`` on the design; ``(coef, ok)`` with
-    ``coef[0]`` the value at ``s = 0`` and ``coef[1]`` the slope."""
+    """Weighted (``w⁴``) least squares of ``1/w`` on the design; ``(coef, ok, var)`` with
+    ``coef[0]`` the value at ``s = 0``, ``coef[1]`` the slope and ``var`` the slope's entry
+    of the inverse normal matrix (its variance per unit residual variance)."""
     sw = 0.0
     sx = 0.0
     for i in range(x.shape[0]):
@@ -40,7 +41,7 @@ def _wls(x, s, w, keep, omega, k):
             sx += wt * s[i]
     coef = np.zeros(k)
     if not sw > 0:
-        return coef, False
+        return coef, False, np.nan
     xm = sx / sw
     m = np.zeros((k, k))
     b = np.zeros(k)
@@ -58,18 +59,21 @@ def _wls(x, s, w, keep, omega, k):
     if k == 2:
         # the reference's closed form: slope from the centred sums, then the intercept
         if not m[1, 1] > 0:
-            return coef, False
+            return coef, False, np.nan
         coef[1] = b[1] / m[1, 1]
         coef[0] = b[0] / sw - coef[1] * xm
-        return coef, True
+        return coef, True, 1.0 / m[1, 1]
     coef, ok = solve_small(m, b)
     coef[0] -= coef[1] * xm
-    return coef, ok
+    unit = np.zeros(k)
+    unit[1] = 1.0
+    inv, ok_inv = solve_small(m, unit)
+    return coef, ok and ok_inv, inv[1]
 
 
 @numba.njit(cache=True, nogil=True)
 def fit_kernel(t_us, w, outlier_px, omega, lag_us):
-    """``(alpha, beta, keep, ok)``: see :func:`eventkit.depth.robust_fit`."""
+    """``(alpha, beta, beta_rel_se, keep, ok)``: see :func:`eventkit.depth.robust_fit`."""
     n = t_us.shape[0]
     k = 6 if omega > 0 else 2
     x = np.empty(n)
@@ -82,10 +86,10 @@ def fit_kernel(t_us, w, outlier_px, omega, lag_us):
         keep[i] = np.isfinite(w[i]) and w[i] > 0
     need = 3 + (k - 2)
     if keep.sum() < need:
-        return np.nan, np.nan, keep, False
-    coef, ok = _wls(x, s, w, keep, omega, k)
+        return np.nan, np.nan, np.nan, keep, False
+    coef, ok, _ = _wls(x, s, w, keep, omega, k)
     if not ok:
-        return np.nan, np.nan, keep, False
+        return np.nan, np.nan, np.nan, keep, False
     # residuals in px: the fitted width against the measured one
     resid = np.full(n, np.inf)
     row = np.empty(k)
@@ -107,11 +111,32 @@ def fit_kernel(t_us, w, outlier_px, omega, lag_us):
     for i in range(n):
         keep[i] = abs(resid[i]) <= outlier_px * scale
     if keep.sum() < need:
-        return np.nan, np.nan, keep, False
-    coef, ok = _wls(x, s, w, keep, omega, k)
+        return np.nan, np.nan, np.nan, keep, False
+    coef, ok, var = _wls(x, s, w, keep, omega, k)
     if not ok:
-        return np.nan, np.nan, keep, False
+        return np.nan, np.nan, np.nan, keep, False
     alpha, beta = coef[0], coef[1]
     if not (beta < 0 and alpha > 0):
-        return np.nan, np.nan, keep, False
-    return alpha, beta, keep, True
+        return np.nan, np.nan, np.nan, keep, False
+    return alpha, beta, _slope_rel_se(x, s, w, keep, omega, k, coef, var), keep, True
+
+
+@numba.njit(cache=True, nogil=True)
+def _slope_rel_se(x, s, w, keep, omega, k, coef, var):
+    """The slope's standard error relative to it: the weighted residual variance (``n − k``
+    degrees of freedom) times ``var``, square-rooted, over ``|β|``."""
+    n_keep = 0
+    ss = 0.0
+    row = np.empty(k)
+    for i in range(x.shape[0]):
+        if not keep[i]:
+            continue
+        _row(x[i], s[i], 0.0, omega, k, row)
+        f = coef[0] + coef[1] * s[i]
+        for p in range(2, k):
+            f += coef[p] * row[p]
+        ss += w[i] ** 4 * (1.0 / w[i] - f) ** 2
+        n_keep += 1
+    if n_keep <= k or not var >= 0:
+        return np.inf
+    return math.sqrt(ss / (n_keep - k) * var) / abs(coef[1])

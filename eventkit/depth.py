@@ -98,6 +98,15 @@ class DepthConfig:
     """Robust: fewest detections in the window for an estimate (ours)."""
     min_span_s: float = 4.0
     """Robust: shortest time spanned by the window's detections, s (ours)."""
+    max_slope_error: float = 0.1
+    """Robust: an estimate needs the fit's slope to within this share, its standard error
+    relative to it (ours; 0 disables). The distance is proportional to ``1/β``, so this is
+    about the estimate's own relative error: a tenth, the accuracy asked of every 0.5 m bin.
+    Where the fit is not that sure (a pole whose widths do not yet grow beyond their noise,
+    wrong pairings in the window) the estimate is NaN: no number rather than a wrong one.
+    Measured: 95–97 % of the paper cases' estimates pass (those refused were 5–23 % off,
+    most of them in the first seconds at 2–2.5 m); in random scenes whose pole is
+    mistracked it refuses estimates that were 1.6–8.5 times the true depth."""
     outlier_px: float = 3.0
     """Robust: detections whose width is further than this many robust standard deviations
     (from the median absolute residual, at least 0.1 px) from the first fit are dropped
@@ -105,7 +114,7 @@ class DepthConfig:
 
     def __post_init__(self) -> None:
         check_numbers("depth", self, ["gate_frac", "recent_s", "period_s", "settle_s",
-                                      "start_lag_s"])
+                                      "start_lag_s", "max_slope_error"])
         for name in ("speed_m_s", "window_s", "outlier_px"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
@@ -192,7 +201,7 @@ def robust_distance(t_us, w, speed_m_s, *, outlier_px=3.0):
     fit = robust_fit(t_us, w, outlier_px=outlier_px)
     if fit is None:
         return math.nan
-    alpha, beta, _ = fit
+    alpha, beta = fit[:2]
     d = -speed_m_s * alpha / beta
     return d if math.isfinite(d) else math.nan
 
@@ -204,15 +213,15 @@ def robust_fit(t_us, w, *, outlier_px=3.0, period_s=0.0, start_lag_s=0.0):
     --------
     >>> t = np.arange(0, 5_000_000, 50_000)
     >>> w = 100.5 * 0.1 / (2.5 - 0.04 * t * 1e-6)
-    >>> alpha, beta, keep = robust_fit(t, w)
-    >>> round(-0.04 * alpha / beta, 9), bool(keep.all())   # distance at the last sample
-    (2.302, True)
+    >>> alpha, beta, keep, rel_se = robust_fit(t, w)
+    >>> round(-0.04 * alpha / beta, 9), bool(keep.all()), rel_se < 1e-9  # exact widths
+    (2.302, True, True)
     """
     omega = 2 * math.pi / period_s if period_s > 0 else 0.0
-    alpha, beta, keep, ok = fit_kernel(np.asarray(t_us, np.float64),
-                                       np.asarray(w, np.float64), float(outlier_px), omega,
-                                       float(start_lag_s) * 1e6)
-    return (float(alpha), float(beta), keep) if ok else None
+    alpha, beta, rel_se, keep, ok = fit_kernel(
+        np.asarray(t_us, np.float64), np.asarray(w, np.float64), float(outlier_px), omega,
+        float(start_lag_s) * 1e6)
+    return (float(alpha), float(beta), keep, float(rel_se)) if ok else None
 
 
 def robust_fit_reference(t_us, w, *, outlier_px=3.0, period_s=0.0, start_lag_s=0.0):
@@ -226,8 +235,10 @@ def robust_fit_reference(t_us, w, *, outlier_px=3.0, period_s=0.0, start_lag_s=0
 
     Returns
     -------
-    (alpha, beta, keep) or None
-        ``keep`` marks the samples of the final fit; None if the fitted width does not grow
+    (alpha, beta, keep, beta_rel_se) or None
+        ``keep`` marks the samples of the final fit, ``beta_rel_se`` is the slope's standard
+        error relative to ``|β|`` (from the weighted residuals, ``n − k`` degrees of freedom;
+        :attr:`DepthConfig.max_slope_error`); None if the fitted width does not grow
         (``β < 0`` and ``α > 0`` are required) or the fit is degenerate.
     """
     t = np.asarray(t_us, np.float64)
@@ -258,7 +269,22 @@ def robust_fit_reference(t_us, w, *, outlier_px=3.0, period_s=0.0, start_lag_s=0
     alpha, beta = float(ab[0]), float(ab[1])
     if not (beta < 0 and alpha > 0):
         return None
-    return alpha, beta, keep
+    return alpha, beta, keep, _slope_rel_se(crawl[keep], 1.0 / w[keep], w[keep] ** 4,
+                                            harmonics[keep], ab)
+
+
+def _slope_rel_se(x, y, wt, extra, coef) -> float:
+    """The standard error of a :func:`_wls` fit's slope relative to the slope."""
+    a = np.column_stack([np.ones_like(x), x - (wt * x).sum() / wt.sum(), extra])
+    resid = y - np.column_stack([np.ones_like(x), x, extra]) @ coef
+    dof = x.size - a.shape[1]
+    try:
+        var = np.linalg.inv((a * wt[:, None]).T @ a)[1, 1]
+    except np.linalg.LinAlgError:
+        return math.inf
+    if dof <= 0 or not var >= 0:
+        return math.inf
+    return math.sqrt(float((wt * resid ** 2).sum()) / dof * var) / abs(float(coef[1]))
 
 
 def _harmonics(x, period_s: float) -> np.ndarray:
@@ -350,7 +376,8 @@ class DepthEstimator:
     -----
     ``distance`` (Eq. 4) is defined from the ``spacing``-th detection on (``i ≥ 10``, counting
     from 0) where the width grew; ``distance_robust`` once the window holds ``min_points``
-    detections spanning ``min_span_s``. Elsewhere the fields are NaN, never inf. A detection
+    detections spanning ``min_span_s`` and its slope is known within ``max_slope_error``.
+    Elsewhere the fields are NaN, never inf. A detection
     made from one edge (``edges = 1``: its width is the track's, not a measurement) enters
     neither estimator: Eq. 4 gives NaN there and the robust estimate is the last fit carried
     forward at the approach speed; so is a pole predicted by the detector's track with no
@@ -452,7 +479,9 @@ class DepthEstimator:
                          start_lag_s=cfg.start_lag_s)
         if fit is None:
             return d_paper, math.nan
-        alpha, beta, keep = fit
+        alpha, beta, keep, rel_se = fit
+        if cfg.max_slope_error > 0 and not rel_se <= cfg.max_slope_error:
+            return d_paper, math.nan  # the width's growth is not known yet
         dist = -speed * alpha / beta
         recent = keep & (ts > t - cfg.recent_s * 1e6)
         if cfg.recent_s > 0 and recent.any():

@@ -9,13 +9,13 @@ so that the gap stays visible and a fix shows as an unexpected pass:
 | `pole_good_rate` (column ±2 px, width ±max(1 px, 10 %)) | ≥ 0.90 | 0.934 | 0.955 |
 | `pole_good_near_rate` (true width > 20 px) | ≥ 0.80 | 0.94 | 0.97 |
 | reached, command switches | reached, ≤ 6 | yes, 4 | yes, 4 |
-| robust depth, median relative error, 2.5 → 0.5 m | ≤ 5 % | 2.3 % | 1.6 % |
-| robust depth, worst 0.5 m bin | ≤ 10 % | 8.4 % (2–2.5 m) | 4.7 % (1.5–2 m) |
+| robust depth, median relative error, 2.5 → 0.5 m | ≤ 5 % | 2.2 % | 1.5 % |
+| robust depth, worst 0.5 m bin | ≤ 10 % | 7.9 % (2–2.5 m) | 4.7 % (1.5–2 m) |
 | head-motion frequency vs the gait's | within 2 % | 0.2 % | 0.4 % |
 | replayed commands equal the online ones | identical | yes | yes |
 
 With the realistic DVS (paper case 1, seed 0): reached, 4 switches, depth bins 1.4 / 2.5 /
-5.6 / 6.0 %.
+5.6 / 5.8 %.
 """
 
 from __future__ import annotations
@@ -104,7 +104,7 @@ def test_head_motion_frequency_and_replay_agreement(metrics, scene):
 def realistic_case1(tmp_path_factory):
     """Paper case 1 recorded with the realistic DVS (noise, threshold mismatch, refractory
     period; seed 0), replayed: the depth and steering targets must not depend on the clean
-    emulator (measured: bins 1.4 / 2.5 / 5.6 / 6.0 %, 4 switches)."""
+    emulator (measured: bins 1.4 / 2.5 / 5.6 / 5.8 %, 4 switches)."""
     from recorders.loop import RecordConfig, record
 
     out = tmp_path_factory.mktemp("realistic")

@@ -89,9 +89,9 @@ def test_robust_rejects_a_shrinking_width():
 def test_robust_is_clearly_more_accurate(sigma, rounded, factor):
     """Median absolute error over the approach (each estimator where it is defined).
 
-    Measured (seed 0, default config), Eq. 4 vs robust: σ 0.3 px: 0.98 m vs 0.035 m (×28);
-    integer widths: 0.64 m vs 0.090 m (×7.1); σ 0.3 px then rounded: 1.07 m vs 0.085 m
-    (×12.5). Over seeds 0-2 the factor is 16-28, 7.1, 11-22.
+    Measured (seed 0, default config), Eq. 4 vs robust: σ 0.3 px: 0.98 m vs 0.024 m (×41);
+    integer widths: 0.64 m vs 0.068 m (×9.4); σ 0.3 px then rounded: 1.07 m vs 0.064 m
+    (×17). Over seeds 0-2 the factor is 30-43, 9.4, 17-30.
     """
     t, d, w = approach(sigma, rounded)
     out = DepthEstimator().process(poles(t, w))
@@ -104,7 +104,9 @@ def test_robust_is_clearly_more_accurate(sigma, rounded, factor):
     near = d < 1.0
     assert np.nanmedian(err_r[near] / d[near]) < 0.03
     assert np.nanmedian(err_r / d) < 0.08
-    assert np.isfinite(out["distance_robust"]).mean() > 0.8
+    # defined from min_span_s on (92 % of the approach), less where the slope gate waits
+    # for the fit to know the growth within 10 % (measured: 78-87 %)
+    assert np.isfinite(out["distance_robust"]).mean() > 0.75
     assert not np.isinf(out["distance"]).any() and not np.isinf(out["distance_robust"]).any()
 
 
@@ -189,6 +191,31 @@ def test_start_lag_puts_the_first_period_into_the_fit():
     assert np.nanmin(np.abs(plain[late] - d[late]) / d[late]) > 0.05
 
 
+def test_slope_error_is_the_textbook_one_and_gates_the_estimate():
+    """Without gait terms the fit is a weighted line: its slope's standard error is
+    ``sqrt(Σ wt r² / (n − 2) / Σ wt (s − s̄)²)``, computed here by hand. A window whose
+    noise hides the growth gives no estimate (the last accepted fit is carried instead)."""
+    from eventkit.depth import robust_fit_reference
+
+    t, d, w = approach(0.3, seed=1)
+    sel = slice(0, 200)                                   # the first 10 s
+    alpha, beta, keep, rel_se = robust_fit_reference(t[sel], w[sel], outlier_px=100.0)
+    x = (t[sel] - t[sel][-1]) * 1e-6
+    y, wt = 1 / w[sel], w[sel] ** 4
+    r = y - (alpha + beta * x)
+    sxx = (wt * (x - (wt * x).sum() / wt.sum()) ** 2).sum()
+    expected = np.sqrt((wt * r ** 2).sum() / (x.size - 2) / sxx) / abs(beta)
+    assert keep.all() and rel_se == pytest.approx(expected, rel=1e-9)
+    assert 0.02 < rel_se < 0.5      # 0.3 px noise on a 4 px width over 10 s: not negligible
+    noisy = poles(t, w)
+    strict = DepthEstimator(DepthConfig(max_slope_error=0.02)).process(noisy)
+    loose = DepthEstimator(DepthConfig(max_slope_error=0.0)).process(noisy)
+    early = t < 10_000_000
+    assert np.isfinite(loose["distance_robust"][early & (t > 4_100_000)]).all()
+    assert np.isnan(strict["distance_robust"][early]).sum() > \
+        np.isnan(loose["distance_robust"][early]).sum()
+
+
 def test_chunking_input_untouched_no_shared_memory_pickles():
     t, d, w = approach(0.3)
     p = poles(t, w)
@@ -225,7 +252,7 @@ def test_rejects_bad_input():
     (dict(window_s=-1), "window_s"), (dict(min_points=2), "min_points"),
     (dict(min_span_s=20), "min_span_s"), (dict(outlier_px=0), "outlier_px"),
     (dict(period_s=-1.0), "period_s"), (dict(settle_s=math.nan), "settle_s"),
-    (dict(start_lag_s=-0.5), "start_lag_s"),
+    (dict(start_lag_s=-0.5), "start_lag_s"), (dict(max_slope_error=-0.1), "max_slope_error"),
 ])
 def test_config_validation(kw, name):
     with pytest.raises(ConfigError, match=name):
@@ -255,6 +282,7 @@ def test_fit_kernel_equals_the_numpy_reference(seed):
             if ref is not None:
                 np.testing.assert_allclose(fast[:2], ref[:2], rtol=1e-8)
                 np.testing.assert_array_equal(fast[2], ref[2])
+                np.testing.assert_allclose(fast[3], ref[3], rtol=1e-6)
 
 
 def test_scalar_helpers_equal_numpy():
