@@ -470,21 +470,41 @@ Unix tools that die of SIGPIPE."""
 
 
 def _sigterm_as_ctrl_c() -> Callable[[], object]:
-    """Make SIGTERM stop the command as Ctrl-C does; returns what undoes it."""
+    """Make SIGTERM stop the command as Ctrl-C does; returns what undoes it.
+
+    Both signals also set :data:`eventkit.h5out.interrupt`, which writers check before a
+    file gets its final name: Python ignores the ``KeyboardInterrupt`` of a signal that
+    arrives while a finaliser or weakref callback runs."""
     if threading.current_thread() is not threading.main_thread():
         return lambda: None  # only the main thread may set handlers
+    from eventkit.h5out import interrupt
+
     pid = os.getpid()
 
     def handler(signum, frame):
-        if os.getpid() != pid:  # a forked worker: die as the default action would
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            os.kill(os.getpid(), signal.SIGTERM)
+        if os.getpid() != pid:  # a forked worker: as without this handler
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
             return
+        interrupt.pending = True
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, handler)
-    return lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None
-                                 else previous)
+    def unraisable(info):  # the swallowed stop is the flag's now: no traceback for it
+        if not (interrupt.pending and issubclass(info.exc_type, KeyboardInterrupt)):
+            hook(info)
+
+    interrupt.pending = False
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+    hook, sys.unraisablehook = sys.unraisablehook, unraisable
+
+    def restore():
+        sys.unraisablehook = hook
+        for sig, old in previous.items():
+            signal.signal(sig, signal.SIG_DFL if old is None else old)
+
+    return restore
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -502,6 +522,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         status = args.func(args)
         sys.stdout.flush()  # here, where a broken pipe is handled, not at exit
+        from eventkit.h5out import interrupt
+
+        interrupt.check()  # a stop whose KeyboardInterrupt Python swallowed
         return status
     except EventkitError as e:
         _fail(str(e))

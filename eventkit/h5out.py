@@ -156,6 +156,26 @@ def _same_file(a: Path, b: Path) -> bool:
         return os.path.realpath(a) == os.path.realpath(b)
 
 
+class _Interrupt:
+    """Whether the process was told to stop (SIGINT, SIGTERM: :func:`eventkit.cli.main`).
+
+    The signal handler raises ``KeyboardInterrupt``, but Python ignores an exception raised
+    while it runs a finaliser or a weakref callback (measured: one SIGTERM in some hundreds
+    during ``eventkit convert``, which then completed and exited 0). The handler therefore
+    also sets this flag, and every writer checks it before it gives a file its final name."""
+
+    pending = False
+
+    @classmethod
+    def check(cls) -> None:
+        """Raise ``KeyboardInterrupt`` if a stop was asked for, even if it was swallowed."""
+        if cls.pending:
+            raise KeyboardInterrupt
+
+
+interrupt = _Interrupt
+
+
 @contextlib.contextmanager
 def written_atomically(path: str | os.PathLike) -> Iterator[Path]:
     """Write a file under its temporary name: yields ``<path>.partial``, renamed to ``path``
@@ -179,6 +199,7 @@ def written_atomically(path: str | os.PathLike) -> Iterator[Path]:
     lock = claim_partial(ready, path, force=True)  # a killed writer's leftover is replaced
     try:
         yield tmp
+        interrupt.check()
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -546,7 +567,11 @@ class H5Output(KeepOnSuccess):
                 self._drain()
                 with self._guard():
                     self._flush_then_close(self.h5)
+                interrupt.check()
                 compact = _compacted(self.tmp_path, self.path)
+                if interrupt.pending and compact is not None:
+                    compact.unlink(missing_ok=True)
+                interrupt.check()
                 with self._guard():
                     os.replace(compact or self.tmp_path, self.path)
                     self.tmp_path.unlink(missing_ok=True)

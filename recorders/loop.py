@@ -29,6 +29,7 @@ import numpy as np
 
 from eventkit._version import __version__
 from eventkit.config import to_jsonable
+from eventkit.h5out import interrupt
 from eventkit.perception import GROUP_DTYPES, Perception
 from eventkit.recording import RecordingWriter
 from recorders.calibration import calibrate
@@ -507,6 +508,7 @@ def _run(loop: ClosedLoop, config: RecordConfig, progress: bool | None) -> Recor
         loop.finish()
         complete = True
     except KeyboardInterrupt:
+        interrupt.pending = False  # handled here: the file is kept, with complete=False
         loop.flush()
         outcome, reason = "failed", "interrupted"
     finally:

@@ -94,9 +94,11 @@ def _start(tmp_path, name):
 
 
 @pytest.mark.slow
-def test_sigterm_keeps_a_readable_file_under_the_final_name(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_keeps_a_readable_file_under_the_final_name(tmp_path, sig):
+    """SIGTERM, and Ctrl-C's SIGINT, end the run as interrupted and keep what it recorded."""
     proc, out, partial = _start(tmp_path, "term.h5")
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(sig)
     stdout, _ = proc.communicate(timeout=60)
     assert proc.returncode == 130
     assert stdout.strip().splitlines()[-1].startswith("failed at t=")

@@ -278,6 +278,29 @@ def test_sigterm_during_convert_is_ctrl_c_and_leaves_nothing(tmp_path):
     assert _listing(tmp_path) == ["big.npy"]
 
 
+def test_a_stop_that_python_swallowed_still_stops_and_leaves_nothing(tmp_path, run_cli,
+                                                                    monkeypatch):
+    """A signal that arrives while a weakref callback runs raises a KeyboardInterrupt that
+    Python ignores (seen once in CI: ``convert`` then completed and exited 0). The handler's
+    flag is checked before the output gets its name: simulated here by setting it, without
+    raising, while the file is being closed."""
+    import eventkit.h5out as h5out
+
+    src, out = _npy(tmp_path / "in.npy", 20_000), tmp_path / "o.h5"
+    real = h5out._compacted
+
+    def swallowed(tmp, path):
+        h5out.interrupt.pending = True  # what the handler did before its exception was lost
+        return real(tmp, path)
+
+    monkeypatch.setattr(h5out, "_compacted", swallowed)
+    rc, _, err = run_cli("convert", src, out, "--width", 128, "--height", 128)
+    assert rc == 130 and err.strip() == "eventkit: interrupted", err
+    assert _listing(tmp_path) == ["in.npy"]
+    monkeypatch.setattr(h5out, "_compacted", real)
+    assert run_cli("convert", src, out, "--width", 128, "--height", 128)[0] == 0  # reset
+
+
 # --- 5. a full disk -------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def npy_200k(tmp_path_factory) -> Path:
