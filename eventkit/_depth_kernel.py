@@ -28,6 +28,16 @@ def _row(x, s, sm, omega, k, out):
 
 
 @numba.njit(cache=True, nogil=True)
+def _fitted(x, s, omega, k, coef, row):
+    """The fit's ``1/w`` at one sample (``row`` is scratch space for its design row)."""
+    _row(x, s, 0.0, omega, k, row)
+    f = coef[0] + coef[1] * s
+    for p in range(2, k):
+        f += coef[p] * row[p]
+    return f
+
+
+@numba.njit(cache=True, nogil=True)
 def _wls(x, s, w, keep, omega, k):
     """Weighted (``w⁴``) least squares of ``1/w`` on the design; ``(coef, ok, var)`` with
     ``coef[0]`` the value at ``s = 0``, ``coef[1]`` the slope and ``var`` the slope's entry
@@ -96,10 +106,7 @@ def fit_kernel(t_us, w, outlier_px, omega, lag_us):
     for i in range(n):
         if not keep[i]:
             continue
-        _row(x[i], s[i], 0.0, omega, k, row)
-        f = coef[0] + coef[1] * s[i]
-        for p in range(2, k):
-            f += coef[p] * row[p]
+        f = _fitted(x[i], s[i], omega, k, coef, row)
         if f != 0.0:
             fit_w = 1.0 / f
             if np.isfinite(fit_w) and fit_w > 0:
@@ -131,10 +138,7 @@ def _slope_rel_se(x, s, w, keep, omega, k, coef, var):
     for i in range(x.shape[0]):
         if not keep[i]:
             continue
-        _row(x[i], s[i], 0.0, omega, k, row)
-        f = coef[0] + coef[1] * s[i]
-        for p in range(2, k):
-            f += coef[p] * row[p]
+        f = _fitted(x[i], s[i], omega, k, coef, row)
         ss += w[i] ** 4 * (1.0 / w[i] - f) ** 2
         n_keep += 1
     if n_keep <= k or not var >= 0:
