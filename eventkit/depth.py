@@ -245,8 +245,7 @@ def robust_fit_reference(t_us, w, *, outlier_px=3.0, period_s=0.0, start_lag_s=0
     w = np.asarray(w, np.float64)
     keep = np.isfinite(w) & (w > 0)
     x = (t - t[-1]) * 1e-6
-    lag_us = float(start_lag_s) * 1e6
-    crawl = (np.maximum(t - lag_us, 0.0) - max(t[-1] - lag_us, 0.0)) * 1e-6
+    crawl = (crawl_us(t, start_lag_s) - crawl_us(t[-1], start_lag_s)) * 1e-6
     harmonics = _harmonics(x, period_s)
     if keep.sum() < 3 + harmonics.shape[1]:
         return None
@@ -271,6 +270,17 @@ def robust_fit_reference(t_us, w, *, outlier_px=3.0, period_s=0.0, start_lag_s=0
         return None
     return alpha, beta, keep, _slope_rel_se(crawl[keep], 1.0 / w[keep], w[keep] ** 4,
                                             harmonics[keep], ab)
+
+
+def crawl_us(t_us, start_lag_s: float):
+    """The crawl time of :attr:`DepthConfig.start_lag_s`, ``max(t − lag, 0)``, µs.
+
+    Examples
+    --------
+    >>> crawl_us(np.array([1_000_000, 5_000_000]), 1.8).tolist()
+    [0.0, 3200000.0]
+    """
+    return np.maximum(np.asarray(t_us, np.float64) - float(start_lag_s) * 1e6, 0.0)
 
 
 def _slope_rel_se(x, y, wt, extra, coef) -> float:
@@ -487,9 +497,8 @@ class DepthEstimator:
         if cfg.recent_s > 0 and recent.any():
             # Eq. 3 with the fitted scale f·W = −v/β and the latest widths, at their mean
             # time, moved on to now at the approach speed (ours)
-            lag_us = cfg.start_lag_s * 1e6
-            lag_s = (max(t - lag_us, 0.0) - float(np.mean(np.maximum(ts[recent] - lag_us, 0.0)))
-                     ) * 1e-6
+            lag_s = (crawl_us(t, cfg.start_lag_s)
+                     - float(np.mean(crawl_us(ts[recent], cfg.start_lag_s)))) * 1e-6
             dist = -speed / beta * float(np.mean(1.0 / widths[recent])) - speed * lag_s
         if not math.isfinite(dist):
             return d_paper, math.nan

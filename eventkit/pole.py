@@ -34,7 +34,7 @@ from eventkit.config import check_bools, check_ints, check_numbers
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
 from eventkit.lines import LINE_DTYPE, cluster_lines, extract_lines, line_column  # noqa: F401
-from eventkit.pole_robust import Track, robust_pole, robust_pole_fast
+from eventkit.pole_robust import Track, event_columns, robust_pole, robust_pole_fast
 from eventkit.slots import advance, check_not_before, slot_runs
 
 POLE_DTYPE = np.dtype([("t", "<i8"), ("theta", "<f4"), ("width", "<f4"), ("offset", "<f4"),
@@ -471,22 +471,8 @@ class PoleDetector:
             pole = paper_pole(sp["theta"], sp["rho"], sp["polarity"],
                               max_dtheta_deg=cfg.max_dtheta_deg,
                               min_width_px=cfg.min_width_px, row=cfg.row)
-        elif self.reference:
-            weight = (sp["votes"].astype(np.float64) if "votes" in sp.dtype.names
-                      else None)
-            pole, st.track = robust_pole(sp["theta"].astype(np.int64),
-                                         sp["rho"].astype(np.int64),
-                                         sp["t"] - st.slot * cfg.slot_us, sp["polarity"],
-                                         cfg, st.track, st.slot, weight, self._slot_events())
         else:
-            weight = (sp["votes"].astype(np.float64) if "votes" in sp.dtype.names
-                      else None)
-            start = st.slot * cfg.slot_us
-            ev = self._slot_event_rows()
-            events = None if ev is None else (ev["x"], ev["y"], ev["t"], ev["p"])
-            pole, st.track = robust_pole_fast(sp["theta"], sp["rho"], sp["t"], sp["polarity"],
-                                              cfg, st.track, st.slot, weight, events, t0=start,
-                                              events_t0=start)
+            pole, st.track = self._robust(sp)
         rec = np.empty(0 if pole is None else 1, POLE_DTYPE)
         if pole is not None:
             rec["t"] = (st.slot + 1) * cfg.slot_us
@@ -494,6 +480,20 @@ class PoleDetector:
             rec["edges"] = pole[3] if len(pole) > 3 else 2
         return rec
 
+
+    def _robust(self, sp: np.ndarray):
+        """The robust method on the open slot's spikes ``sp``: (pole or None, track)."""
+        st, cfg = self.state, self.config
+        weight = sp["votes"].astype(np.float64) if "votes" in sp.dtype.names else None
+        start = st.slot * cfg.slot_us
+        ev = self._slot_event_rows()
+        events = None if ev is None else (ev["x"], ev["y"], ev["t"], ev["p"])
+        if self.reference:
+            return robust_pole(sp["theta"].astype(np.int64), sp["rho"].astype(np.int64),
+                               sp["t"] - start, sp["polarity"], cfg, st.track, st.slot, weight,
+                               None if events is None else event_columns(events, start))
+        return robust_pole_fast(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg,
+                                st.track, st.slot, weight, events, t0=start, events_t0=start)
 
     def _slot_event_rows(self):
         """The open slot's events (rows of the stored ones), or None."""
@@ -507,15 +507,6 @@ class PoleDetector:
         st.events = [ev[b:]]
         ev = ev[a:b]
         return ev if ev.size else None
-
-    def _slot_events(self):
-        """The open slot's events as (x, y, t from the slot's start, on), or None."""
-        ev = self._slot_event_rows()
-        if ev is None:
-            return None
-        start = self.state.slot * self.config.slot_us
-        return (ev["x"].astype(np.float64), ev["y"].astype(np.float64),
-                (ev["t"] - start).astype(np.float64), ev["p"] != 0)
 
 
 def _joined(parts: list) -> list:

@@ -385,6 +385,13 @@ def kernels_match_numpy() -> bool:
                 and s.tolist() == [math.sin(v) for v in x.tolist()])
 
 
+def event_columns(events, t0: int) -> tuple:
+    """A slot's events ``(x, y, t, p)``, of any numeric dtypes, as :func:`robust_pole` takes
+    them: float64 columns and rows, µs from ``t0``, and ON as True."""
+    x, y, t, p = (np.asarray(e) for e in events)
+    return (x.astype(np.float64), y.astype(np.float64), (t - t0).astype(np.float64), p != 0)
+
+
 def _exact(weight: np.ndarray) -> bool:
     """Whether :func:`eventkit.lines.extract_lines` runs its kernel on these weights."""
     return bool(np.all(weight == np.round(weight)) and np.all(np.abs(weight) < 2**40))
@@ -438,9 +445,7 @@ def robust_pole_fast(theta, rho, t, polarity, cfg: PoleConfig, track: Track | No
     """
     if (weight is not None and not _exact(weight)) or not kernels_match_numpy():
         if events is not None:
-            x, y, te, p = (np.asarray(e) for e in events)
-            events = (x.astype(np.float64), y.astype(np.float64),
-                      (te - events_t0).astype(np.float64), p != 0)
+            events = event_columns(events, events_t0)
         return robust_pole(np.asarray(theta, np.int64), np.asarray(rho, np.int64),
                            np.asarray(t) - t0, polarity, cfg, track, slot, weight, events)
     if track is not None and slot - track.slot > cfg.track_timeout_slots:
