@@ -123,6 +123,23 @@ def _index_table(width: int, height: int) -> np.ndarray:
     return table
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _charged(wv, lt, s):
+    """The potential ``v`` after the leak to now and the input ``s``, from its encoding ``wv``.
+
+    Numba widens int32 arithmetic to int64, which halves the kernel's vector width; the casts
+    keep every step in 32 bits, exactly so: ``|w|`` stays below 2**31 (see the bounds above).
+    """
+    a = max(np.int32(abs(wv) - lt), np.int32(0))
+    return np.int32((a if wv > 0 else np.int32(-a)) + s)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _encoded(v, lt):
+    """The encoding ``sign(v) * (|v| + lt)`` of a potential ``v`` (int32, like ``v``)."""
+    return np.int32(v + lt) if v > 0 else (np.int32(v - lt) if v < 0 else np.int32(0))
+
+
 @numba.njit(cache=True, nogil=True)
 def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, table, width,
                   sin_t, cos_t, t_base, max_dt, input_units, leak_units, threshold_units,
@@ -198,11 +215,9 @@ def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, tabl
         # threshold is one input or less, and (4) then skips it.
         fire = False
         for q in range(m):
-            wv = wl[q]
-            a = max(abs(wv) - lt, zero)
-            v = (a if wv > 0 else -a) + s
-            fire |= abs(v) >= thr
-            nw[q] = v + lt if v > 0 else (v - lt if v < 0 else zero)
+            v = _charged(wl[q], lt, s)
+            fire |= np.int32(abs(v)) >= thr
+            nw[q] = _encoded(v, lt)
         # (4) scatter
         if not fire:
             for q in range(m):
@@ -210,10 +225,8 @@ def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, tabl
         else:
             q0 = 0
             while True:
-                wv = wl[q0]
-                a = max(abs(wv) - lt, zero)
-                v = (a if wv > 0 else -a) + s
-                if abs(v) >= thr and idx[q0] != _DUMMY:
+                v = _charged(wl[q0], lt, s)
+                if np.int32(abs(v)) >= thr and idx[q0] != _DUMMY:
                     break
                 q0 += 1
                 if q0 == m:
@@ -224,10 +237,8 @@ def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, tabl
                 f = idx[q]
                 if f == _DUMMY:
                     continue
-                wv = w[f]
-                a = max(abs(wv) - lt, zero)
-                v = (a if wv > 0 else -a) + s
-                if abs(v) >= thr:
+                v = _charged(w[f], lt, s)
+                if np.int32(abs(v)) >= thr:
                     j = lo + q
                     c = np.int64(f) - j * N_RHO
                     out_t[k] = ti
@@ -241,7 +252,7 @@ def _hough_kernel(t, x, y, p, start, w, refr, use_refr, theta_lo, theta_hi, tabl
                     if use_refr:
                         refr[f] = ti + refractory_us
                 else:
-                    w[f] = v + lt if v > 0 else (v - lt if v < 0 else zero)
+                    w[f] = _encoded(v, lt)
         w[_DUMMY] = zero
         i += 1
     return i, k, t_base

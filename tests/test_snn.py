@@ -229,6 +229,32 @@ def test_fast_kernel_matches_reference_across_long_gaps():
         np.testing.assert_array_equal(snn.potentials(), ref_v)
 
 
+def test_fast_kernel_matches_reference_at_the_int32_limits():
+    # The kernel computes in 32 bits. A threshold of 4 inputs with a leak of 1e-5 per ms gives
+    # 10**8 units per input (1 unit of leak per us): threshold + input = 5e8 units, just under
+    # the 2**29 bound, and the leak term runs up to 2**30 before the time origin moves. Bursts
+    # of either sign just before and after each 2**30 us charge neurons to 3-4 inputs while
+    # the encoding is near its largest, |w| ~ 1.3e9 of the 2**31 an int32 holds.
+    cfg = SNNConfig(threshold=4, decay_per_ms=1e-5)
+    assert cfg.integer_units() == (10**8, 1, 4 * 10**8)
+    parts = []
+    for k, start in enumerate([0, 2**30 - 40, 2**30 + 3, 2 * 2**30 - 2, 3 * 2**30 + 7]):
+        p = k % 2
+        parts.append(burst(3, x=40 + k, y=10, p=p, t0=start, dt=2))
+        parts.append(burst(2, x=41 + k, y=11, p=p, t0=start + 6))
+        parts.append(burst(5, x=40 + k, y=10, p=1 - p, t0=start + 8, dt=1))
+    events = np.concatenate(parts)
+    ref, ref_v = reference_hough(events, cfg, return_potentials=True)
+    snn = HoughSNN(cfg)
+    fast, largest = [], 0
+    for segment in np.array_split(events, 5):
+        fast.append(snn.process(segment))
+        largest = max(largest, int(np.abs(snn.state.w).max()))
+    assert len(ref) > 0
+    assert np.concatenate(fast).tobytes() == ref.tobytes()
+    np.testing.assert_array_equal(snn.potentials(), ref_v)
+    assert largest > 2**30 + 10**8  # a leak term near 2**30 under a charged neuron
+
 def test_threshold_below_one_input_fires_on_every_input():
     # Every input fires at once; the kernel's dummy cell for invalid rho must never fire.
     events = random_stream(200, 6)
