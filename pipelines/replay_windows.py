@@ -29,8 +29,11 @@ WINDOWS_PER_READ = 24
 READ_MAX_EVENTS = 1 << 18
 """Most events read at once: memory stays bounded by a few MiB, not by the event rate."""
 
-DETECT_BATCH = 8
-"""Windows the spiking network takes in one call (:func:`detect_batch`)."""
+DETECT_BATCH = 24
+"""Windows the spiking network takes in one call (:func:`detect_batch`). Each call costs
+the detector's thread a wait for the GIL, up to Python's 5 ms switch interval while the
+main thread runs the later stages: 24 windows a call replayed a paper case 5-10 % faster
+than 8."""
 
 DETECT_AHEAD = 2
 """Batches the line detector may run ahead of the stages after it (:func:`detected`)."""
