@@ -69,12 +69,8 @@ def window_reads(rec: Recording, window_us: int) -> Iterator[Read]:
                 yield events, list(zip(untils, [0, *cuts[:-1]], cuts, strict=True))
                 i0 = i1
                 continue
-        j0 = i0
-        for until, stop in zip(untils, stops, strict=True):
-            j1 = rec.index_at(stop)
-            events = rec.events(j0, j1)
-            yield events, [(until, 0, len(events))]
-            j0 = j1
+        for s, events in rec.iter_time_windows(window_us, t0=start, t1=min(start + span, t1)):
+            yield events, [(s + window_us, 0, len(events))]
         i0 = i1
 
 
