@@ -81,4 +81,29 @@ def test_the_core_runs_its_own_groups_and_the_cli_hands_it_the_others():
     assert set(BENCH_RUNNERS) | {"io", "snn"} == set(GROUPS)
     rows = run_benchmarks("replay", n_events=5, progress=False,
                           runners={"replay": lambda n: [{"benchmark": "replay", "n": n}]})
+    assert len(rows) == 1
+    speeds = {k: rows[0].pop(k) for k in ("machine_speed_before", "machine_speed_after")}
     assert rows == [{"benchmark": "replay", "n": 5, "machine": machine()}]
+    assert all(0 < v < 1e4 for v in speeds.values())
+
+
+def test_machine_speed_counts_the_loops_it_ran(monkeypatch):
+    # A clock that advances 0.1 s per reading: the first reading starts the timer, and
+    # each 100,000-iteration loop reads it once; 0.25 s are reached after three loops.
+    from eventkit import benchmarks
+
+    clock = iter(0.1 * k for k in range(100))
+    monkeypatch.setattr(benchmarks.time, "perf_counter", lambda: next(clock))
+    assert benchmarks.machine_speed(0.25) == pytest.approx(300_000 / 0.3 / 1e6)
+
+
+def test_summary_ends_with_the_machine_speed_of_each_group():
+    rows = [{"benchmark": "io", "measure": "write", "events_per_s": 40.6e6, "machine": "M",
+             "machine_speed_before": 12.04, "machine_speed_after": 11.96},
+            {"benchmark": "record", "dvs": "clean", "real_time_factor": 2.0, "machine": "M",
+             "machine_speed_before": 7.0, "machine_speed_after": 6.5}]
+    text = summary_markdown(rows).splitlines()
+    assert text[-2] == "Machine: M."
+    assert text[-1] == ("Machine speed (`eventkit.benchmarks.machine_speed`: M iterations/s "
+                        "of a pure-Python loop, before → after each group): io 12.0 → 12.0, "
+                        "record 7.0 → 6.5.")

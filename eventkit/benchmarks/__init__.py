@@ -11,6 +11,7 @@ group.
 from __future__ import annotations
 
 import platform
+import time
 from collections.abc import Callable, Mapping
 
 from eventkit.errors import EventkitError
@@ -28,6 +29,24 @@ def machine() -> str:
     except (OSError, StopIteration):
         pass
     return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def machine_speed(seconds: float = 0.25) -> float:
+    """How fast the machine runs Python right now: M iterations/s of a fixed pure-Python loop.
+
+    A shared VM's speed moves with its host's load (by half, from one minute to the next, on
+    the machines of docs/performance.md); a table measured while this figure was low is
+    slower throughout, which ratios within the run do not show.
+    """
+    done, start = 0, time.perf_counter()
+    while True:
+        total = 0
+        for i in range(100_000):
+            total += i
+        done += 100_000
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return done / elapsed / 1e6
 
 
 GROUPS = ("io", "snn", "dvs", "record", "replay")
@@ -60,6 +79,9 @@ def run_benchmarks(which: str, *, n_events: int | None = None, progress: bool | 
     ``progress``: a bar over the groups on stderr (default: when stderr is a terminal);
     ``all`` takes about 6 minutes on a 2-core machine. ``runners``: the groups beyond
     :data:`CORE_RUNNERS` (``dvs``, ``record``, ``replay``; ``eventkit bench`` passes them).
+    Each row also gets ``machine`` and :func:`machine_speed` measured before and after its
+    group (``machine_speed_before``, ``machine_speed_after``), which tells a slow machine
+    from slow code.
 
     Raises
     ------
@@ -80,7 +102,10 @@ def run_benchmarks(which: str, *, n_events: int | None = None, progress: bool | 
               else not progress) as bar:
         for name in bar:
             bar.set_postfix_str(name)
-            rows += runners[name](n_events)
+            before = machine_speed()
+            group = runners[name](n_events)
+            speed = {"machine_speed_before": before, "machine_speed_after": machine_speed()}
+            rows += [row | speed for row in group]
     for row in rows:
         row["machine"] = machine()
     return rows
@@ -159,4 +184,11 @@ def summary_markdown(rows: list[dict]) -> str:
             lines.append(f"| {item[0]} | {item[1]} |")
     if rows:
         lines.append(f"\nMachine: {rows[0]['machine']}.")
+    speeds = {row["benchmark"]: (row["machine_speed_before"], row["machine_speed_after"])
+              for row in rows if "machine_speed_before" in row}
+    if speeds:
+        lines.append("Machine speed (`eventkit.benchmarks.machine_speed`: M iterations/s of a "
+                     "pure-Python loop, before → after each group): "
+                     + ", ".join(f"{b} {v0:.1f} → {v1:.1f}" for b, (v0, v1) in speeds.items())
+                     + ".")
     return "\n".join(lines)
