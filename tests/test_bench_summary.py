@@ -84,7 +84,7 @@ def test_the_core_runs_its_own_groups_and_the_cli_hands_it_the_others():
     assert len(rows) == 1
     speeds = {k: rows[0].pop(k) for k in ("machine_speed_before", "machine_speed_after")}
     assert rows == [{"benchmark": "replay", "n": 5, "machine": machine()}]
-    assert all(0 < v < 1e4 for v in speeds.values())
+    assert all(len(v) >= 1 and all(0 < x < 1e4 for x in v) for v in speeds.values())
 
 
 def test_machine_speed_counts_the_loops_it_ran(monkeypatch):
@@ -97,13 +97,27 @@ def test_machine_speed_counts_the_loops_it_ran(monkeypatch):
     assert benchmarks.machine_speed(0.25) == pytest.approx(300_000 / 0.3 / 1e6)
 
 
-def test_summary_ends_with_the_machine_speed_of_each_group():
+def test_core_speeds_pins_the_loop_to_each_core_and_restores_the_affinity(monkeypatch):
+    from eventkit import benchmarks
+
+    if not hasattr(benchmarks.os, "sched_setaffinity"):
+        pytest.skip("no sched_setaffinity on this platform")
+    pinned = []
+    monkeypatch.setattr(benchmarks.os, "sched_getaffinity", lambda pid: {3, 1})
+    monkeypatch.setattr(benchmarks.os, "sched_setaffinity",
+                        lambda pid, cores: pinned.append(sorted(cores)))
+    monkeypatch.setattr(benchmarks, "machine_speed", lambda seconds: 10.0 + len(pinned))
+    assert benchmarks.core_speeds() == [11.0, 12.0]  # core 1, then core 3
+    assert pinned == [[1], [3], [1, 3]]
+
+
+def test_summary_ends_with_the_core_speeds_of_each_group():
     rows = [{"benchmark": "io", "measure": "write", "events_per_s": 40.6e6, "machine": "M",
-             "machine_speed_before": 12.04, "machine_speed_after": 11.96},
+             "machine_speed_before": [12.04, 13.0], "machine_speed_after": [11.96, 6.5]},
             {"benchmark": "record", "dvs": "clean", "real_time_factor": 2.0, "machine": "M",
-             "machine_speed_before": 7.0, "machine_speed_after": 6.5}]
+             "machine_speed_before": [7.0], "machine_speed_after": [6.5]}]
     text = summary_markdown(rows).splitlines()
     assert text[-2] == "Machine: M."
-    assert text[-1] == ("Machine speed (`eventkit.benchmarks.machine_speed`: M iterations/s "
-                        "of a pure-Python loop, before → after each group): io 12.0 → 12.0, "
-                        "record 7.0 → 6.5.")
+    assert text[-1] == ("Core speeds (`eventkit.benchmarks.core_speeds`: M iterations/s of a "
+                        "pure-Python loop on each core, before → after each group): "
+                        "io 12.0/13.0 → 12.0/6.5, record 7.0 → 6.5.")

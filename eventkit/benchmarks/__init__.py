@@ -10,6 +10,7 @@ group.
 """
 from __future__ import annotations
 
+import os
 import platform
 import time
 from collections.abc import Callable, Mapping
@@ -19,8 +20,6 @@ from eventkit.errors import EventkitError
 
 def machine() -> str:
     """One line naming the machine: CPU model and core count."""
-    import os
-
     model = platform.processor() or "unknown CPU"
     try:
         with open("/proc/cpuinfo") as f:
@@ -32,7 +31,7 @@ def machine() -> str:
 
 
 def machine_speed(seconds: float = 0.25) -> float:
-    """How fast the machine runs Python right now: M iterations/s of a fixed pure-Python loop.
+    """How fast this thread runs Python right now: M iterations/s of a fixed pure-Python loop.
 
     A shared VM's speed moves with its host's load (by half, from one minute to the next, on
     the machines of docs/performance.md); a table measured while this figure was low is
@@ -47,6 +46,27 @@ def machine_speed(seconds: float = 0.25) -> float:
         elapsed = time.perf_counter() - start
         if elapsed >= seconds:
             return done / elapsed / 1e6
+
+
+def core_speeds(seconds: float = 0.25) -> list[float]:
+    """:func:`machine_speed` on each core this process may use, one after the other.
+
+    One core of a VM can run at half speed while the other does not (its host's other
+    tenants), which slows every benchmark that uses both: the replay's two threads, the
+    recorder's two processes. Where a thread cannot be pinned, one unpinned figure.
+    """
+    try:
+        cores = sorted(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        return [machine_speed(seconds)]
+    speeds = []
+    try:
+        for core in cores:
+            os.sched_setaffinity(0, {core})
+            speeds.append(machine_speed(seconds))
+    finally:
+        os.sched_setaffinity(0, cores)
+    return speeds
 
 
 GROUPS = ("io", "snn", "dvs", "record", "replay")
@@ -79,9 +99,9 @@ def run_benchmarks(which: str, *, n_events: int | None = None, progress: bool | 
     ``progress``: a bar over the groups on stderr (default: when stderr is a terminal);
     ``all`` takes about 6 minutes on a 2-core machine. ``runners``: the groups beyond
     :data:`CORE_RUNNERS` (``dvs``, ``record``, ``replay``; ``eventkit bench`` passes them).
-    Each row also gets ``machine`` and :func:`machine_speed` measured before and after its
-    group (``machine_speed_before``, ``machine_speed_after``), which tells a slow machine
-    from slow code.
+    Each row also gets ``machine`` and :func:`core_speeds` measured before and after its
+    group (``machine_speed_before``, ``machine_speed_after``: one figure per core), which
+    tells a slow machine from slow code.
 
     Raises
     ------
@@ -102,9 +122,9 @@ def run_benchmarks(which: str, *, n_events: int | None = None, progress: bool | 
               else not progress) as bar:
         for name in bar:
             bar.set_postfix_str(name)
-            before = machine_speed()
+            before = core_speeds()
             group = runners[name](n_events)
-            speed = {"machine_speed_before": before, "machine_speed_after": machine_speed()}
+            speed = {"machine_speed_before": before, "machine_speed_after": core_speeds()}
             rows += [row | speed for row in group]
     for row in rows:
         row["machine"] = machine()
@@ -175,6 +195,11 @@ def _summary_line(row: dict) -> tuple[str, str] | None:
     return None
 
 
+def _per_core(speeds: list[float]) -> str:
+    """``a/b``: per-core speeds, one decimal each."""
+    return "/".join(f"{v:.1f}" for v in speeds)
+
+
 def summary_markdown(rows: list[dict]) -> str:
     """One Markdown table of every benchmark of a run, for docs/performance.md."""
     lines = ["| benchmark | measured |", "| --- | ---: |"]
@@ -187,8 +212,8 @@ def summary_markdown(rows: list[dict]) -> str:
     speeds = {row["benchmark"]: (row["machine_speed_before"], row["machine_speed_after"])
               for row in rows if "machine_speed_before" in row}
     if speeds:
-        lines.append("Machine speed (`eventkit.benchmarks.machine_speed`: M iterations/s of a "
-                     "pure-Python loop, before → after each group): "
-                     + ", ".join(f"{b} {v0:.1f} → {v1:.1f}" for b, (v0, v1) in speeds.items())
-                     + ".")
+        lines.append("Core speeds (`eventkit.benchmarks.core_speeds`: M iterations/s of a "
+                     "pure-Python loop on each core, before → after each group): "
+                     + ", ".join(f"{b} {_per_core(v0)} → {_per_core(v1)}"
+                                 for b, (v0, v1) in speeds.items()) + ".")
     return "\n".join(lines)
