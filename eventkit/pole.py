@@ -480,7 +480,6 @@ class PoleDetector:
             rec["edges"] = pole[3] if len(pole) > 3 else 2
         return rec
 
-
     def _robust(self, sp: np.ndarray):
         """The robust method on the open slot's spikes ``sp``: (pole or None, track)."""
         st, cfg = self.state, self.config

@@ -126,8 +126,9 @@ def run_benchmarks(which: str, *, n_events: int | None = None, progress: bool | 
             group = runners[name](n_events)
             speed = {"machine_speed_before": before, "machine_speed_after": core_speeds()}
             rows += [row | speed for row in group]
+    machine_name = machine()
     for row in rows:
-        row["machine"] = machine()
+        row["machine"] = machine_name
     return rows
 
 
