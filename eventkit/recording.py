@@ -17,6 +17,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -26,7 +27,7 @@ import h5py
 import hdf5plugin  # noqa: F401  (registers the Blosc filter for reading)
 import numpy as np
 
-from eventkit import h5in
+from eventkit import h5chunks, h5in
 from eventkit._version import __version__
 from eventkit.errors import CorruptFileError, EventkitError, NotARecordingError
 from eventkit.events import EVENT_DTYPE, check_bounds, check_monotonic
@@ -42,9 +43,17 @@ from eventkit.schema import (
 _INT64 = (int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max))
 
 READ_BLOCK = 1 << 20
-"""Most rows of a column read from the file at once by :meth:`Recording.events` (one HDF5
-read per column into a buffer, then packed into the events: memory beyond the result is
-bounded by this many events)."""
+"""Most rows of a column read from the file at once by HDF5 in :meth:`Recording.events`
+(one HDF5 read per column into a buffer, then packed into the events: memory beyond the
+result is bounded by this many events)."""
+
+LARGE_READ = 1 << 19
+"""Reads of at least this many events take the bulk path of :meth:`Recording.events`: the
+whole Blosc chunks are decompressed past HDF5 (:mod:`eventkit.h5chunks`) and the columns
+packed by a compiled kernel (:mod:`eventkit._pack_kernel`), 1.4x the throughput of HDF5 and
+NumPy (docs/performance.md, "I/O"). Each costs one import per process (python-blosc2 and
+numba, about 0.2 s each), which smaller reads, such as a replay's, do not pay. Both paths
+give the same events."""
 
 UNPACK_ROWS = 1 << 14
 """Events taken apart into columns at a time by :meth:`RecordingWriter.append` (the block
@@ -246,6 +255,8 @@ class Recording:
         # An interrupted file may hold a few more rows in one column than another.
         self._ds = h5in.event_datasets(where, self.h5, equal=False)
         self.n_events = min(ds.shape[0] for ds in self._ds.values())
+        self._chunks = h5chunks.LastChunk.of(where, self._ds)
+        self._columns_packed = all(ds.dtype == EVENT_DTYPE[name] for name, ds in self._ds.items())
         self._ms = h5in.ms_to_idx(where, self.h5)
         self.t_offset = h5in.int_scalar(where, self.h5, "t_offset")
         for t in (self.t_start, self.t_end):  # t is sorted: its ends bound t + t_offset
@@ -301,6 +312,16 @@ class Recording:
         stop = self.n_events if stop is None else min(stop, self.n_events)
         start = min(max(start, 0), stop)
         out = np.empty(stop - start, dtype=EVENT_DTYPE)
+        large = stop - start >= LARGE_READ
+        pack = _pack_compiled if large and self._columns_packed else _pack
+        if large and self._chunks is not None:
+            self._read_chunks(out, start, stop, pack)
+        else:
+            self._read_through_hdf5(out, start, stop, pack)
+        return out
+
+    def _read_through_hdf5(self, out: np.ndarray, start: int, stop: int, pack) -> None:
+        """Fill ``out`` with events ``start:stop``, read by HDF5."""
         # Each column is read into a buffer of its own dtype (packing converts it as NumPy
         # assignment does), at most READ_BLOCK rows at a time, then packed.
         buffers = {name: np.empty(min(READ_BLOCK, stop - start), dtype=ds.dtype)
@@ -310,12 +331,16 @@ class Recording:
             columns = [(name, buf[:n]) for name, buf in buffers.items()]
             for name, values in columns:
                 h5in.read_into(self.path, self._ds[name], a, values)
-            for i in range(0, n, PACK_ROWS):  # fill a cached part of `out` at a time
-                j = min(i + PACK_ROWS, n)
-                part = out[a - start + i:a - start + j]
-                for name, values in columns:
-                    part[name] = values[i:j]
-        return out
+            pack(out[a - start:a - start + n], columns)
+
+    def _read_chunks(self, out: np.ndarray, start: int, stop: int, pack) -> None:
+        """Fill ``out`` with events ``start:stop``, decompressed chunk by chunk."""
+        chunks = self._chunks
+        with chunks.lock:
+            for row in range(start - start % chunks.rows, stop, chunks.rows):
+                a, b = max(row, start), min(row + chunks.rows, stop)
+                pack(out[a - start:b - start],
+                     [(name, values[a - row:b - row]) for name, values in chunks.read(row)])
 
     def index_at(self, t_us: int) -> int:
         """Index of the first event with ``t >= t_us`` (relative µs), through ``ms_to_idx``.
@@ -405,6 +430,29 @@ class Recording:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _pack(out: np.ndarray, columns: list[tuple[str, np.ndarray]]) -> None:
+    """Copy the column buffers into the fields of ``out``, PACK_ROWS events at a time, so
+    that the part of ``out`` being filled stays in the CPU cache."""
+    for i in range(0, len(out), PACK_ROWS):
+        part = out[i:i + PACK_ROWS]
+        for name, values in columns:
+            part[name] = values[i:i + PACK_ROWS]
+
+
+def _pack_compiled(out: np.ndarray, columns: list[tuple[str, np.ndarray]]) -> None:
+    """:func:`_pack` by the compiled kernel, for columns of :data:`EVENT_DTYPE`'s dtypes."""
+    values = dict(columns)
+    _compiled().pack_kernel(out, values["t"], values["x"], values["y"], values["p"])
+
+
+@functools.cache
+def _compiled():
+    # Imported on first use: numba costs about 0.2 s, which small reads never need to pay.
+    from eventkit import _pack_kernel
+
+    return _pack_kernel
 
 
 def open_recording(path: str | os.PathLike) -> Recording:

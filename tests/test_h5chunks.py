@@ -1,0 +1,273 @@
+"""The bulk read path: whole Blosc chunks decompressed past HDF5, packed by a compiled kernel.
+
+Every result is compared with what HDF5 itself reads from the same file (the reads smaller
+than ``LARGE_READ``, and the original events), on files written every way a reader meets.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import threading
+from unittest import mock
+
+import h5py
+import numpy as np
+import pytest
+from hdf5plugin import Blosc
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import eventkit.recording as recording
+from eventkit import h5chunks
+from eventkit._pack_kernel import pack_kernel
+from eventkit.errors import CorruptFileError, EventkitError
+from eventkit.events import EVENT_DTYPE, make_events
+from eventkit.recording import Recording, RecordingWriter
+
+N = 300_000
+"""Events of the test files: four full chunks of 65,536 rows and a partial fifth."""
+
+
+def stream(seed: int, n: int = N) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return make_events(np.cumsum(rng.integers(0, 40, n)), rng.integers(0, 128, n),
+                       rng.integers(0, 128, n), rng.integers(0, 2, n))
+
+
+def write(path, events, compression="blosc"):
+    with RecordingWriter(path, width=128, height=128, source="test", t_offset=0,
+                         compression=compression) as w:
+        w.append(events)
+    return path
+
+
+@pytest.fixture
+def bulk(monkeypatch):
+    """Every read of at least 1,000 events takes the bulk path."""
+    monkeypatch.setattr(recording, "LARGE_READ", 1000)
+
+
+def hdf5_reads(rec: Recording, start: int, stop: int) -> np.ndarray:
+    """``rec.events(start, stop)`` as HDF5 and NumPy read it (the reference)."""
+    out = np.empty(stop - start, dtype=EVENT_DTYPE)
+    rec._read_through_hdf5(out, start, stop, recording._pack)
+    return out
+
+
+@pytest.mark.parametrize("compression", ["blosc", "blosc-lz4", "blosc-zstd", "gzip", "none"])
+def test_bulk_reads_equal_hdf5_reads(tmp_path, bulk, compression):
+    events = stream(1)
+    path = write(tmp_path / "r.h5", events, compression)
+    rng = np.random.default_rng(2)
+    ranges = [(0, N), (0, 65_536), (65_536, 131_072), (65_535, 131_073), (N - 1001, N)]
+    ranges += [tuple(sorted(rng.integers(0, N + 1, 2))) for _ in range(40)]
+    with Recording(path) as rec:
+        assert (rec._chunks is not None) == compression.startswith("blosc")
+        for a, b in ranges:
+            back = rec.events(a, b)
+            np.testing.assert_array_equal(back, hdf5_reads(rec, a, b))
+            np.testing.assert_array_equal(back, events[a:b])
+        chunks = list(rec.iter_chunks(70_001))
+    np.testing.assert_array_equal(np.concatenate(chunks), events)
+
+
+def test_large_reads_go_past_hdf5_and_small_ones_do_not(tmp_path, monkeypatch):
+    events = stream(3)
+    path = write(tmp_path / "r.h5", events)
+    read = []
+    monkeypatch.setattr(h5chunks, "read_chunk",
+                        lambda path, ds, row, out, real=h5chunks.read_chunk:
+                        read.append((ds.name, row)) or real(path, ds, row, out))
+    monkeypatch.setattr(recording, "LARGE_READ", 100_000)
+    with Recording(path) as rec:
+        np.testing.assert_array_equal(rec.events(1000, 100_999), events[1000:100_999])
+        assert not read
+        np.testing.assert_array_equal(rec.events(70_000, 170_000), events[70_000:170_000])
+        # chunks 65,536 and 131,072, each column once
+        assert sorted(read) == sorted((f"/events/{c}", r) for c in "txyp"
+                                      for r in (65_536, 131_072))
+        rec.events(150_000, 250_000)  # the last chunk read is kept, not decompressed again
+        assert len(read) == 12
+
+
+def test_a_small_read_imports_neither_blosc2_nor_numba(tmp_path):
+    path = write(tmp_path / "r.h5", stream(4))
+    code = textwrap.dedent(f"""
+        import sys
+        from eventkit.recording import LARGE_READ, Recording
+        with Recording({str(path)!r}) as rec:
+            for _, w in rec.iter_time_windows(50_000):
+                pass
+            small = ("blosc2" in sys.modules, "numba" in sys.modules)
+            rec.events(0, LARGE_READ)
+        print(small, ("blosc2" in sys.modules, "numba" in sys.modules))
+    """)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    # the file is smaller than LARGE_READ: its whole read is small too
+    assert done.stdout.split() == ["(False,", "False)", "(False,", "False)"]
+
+
+def test_a_read_of_large_read_events_imports_both(tmp_path):
+    n = recording.LARGE_READ
+    path = write(tmp_path / "r.h5", stream(5, n))
+    code = textwrap.dedent(f"""
+        import sys
+        from eventkit.recording import Recording
+        with Recording({str(path)!r}) as rec:
+            rec.events()
+        print("blosc2" in sys.modules, "numba" in sys.modules)
+    """)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.split() == ["True", "True"]
+
+
+def test_chunk_rows_accepts_blosc_alone_in_native_order(tmp_path):
+    values = np.arange(10_000, dtype="<i8")
+    with h5py.File(tmp_path / "d.h5", "w") as f:
+        made = {
+            "blosc": f.create_dataset("a", data=values, chunks=(4096,), **Blosc()),
+            "gzip": f.create_dataset("b", data=values, chunks=(4096,), compression="gzip"),
+            "none": f.create_dataset("c", data=values, chunks=(4096,)),
+            "contiguous": f.create_dataset("d", data=values),
+            "blosc+fletcher32": f.create_dataset("e", data=values, chunks=(4096,),
+                                                 fletcher32=True, **Blosc()),
+            "big-endian": f.create_dataset("g", data=values.astype(">i8"), chunks=(4096,),
+                                           **Blosc()),
+            "2-D": f.create_dataset("h", data=values.reshape(-1, 2), chunks=(1024, 2),
+                                    **Blosc()),
+        }
+        rows = {name: h5chunks.chunk_rows(ds) for name, ds in made.items()}
+    assert rows == {"blosc": 4096, "gzip": None, "none": None, "contiguous": None,
+                    "blosc+fletcher32": None, "big-endian": None, "2-D": None}
+
+
+def test_columns_chunked_differently_are_read_by_hdf5(tmp_path, bulk):
+    events = stream(6)
+    path = write(tmp_path / "r.h5", events)
+    with h5py.File(path, "r+") as f:
+        x = f["events/x"][()]
+        del f["events/x"]
+        f.create_dataset("events/x", data=x, chunks=(10_000,), maxshape=(None,),
+                         **Blosc())
+    with Recording(path) as rec:
+        assert rec._chunks is None
+        np.testing.assert_array_equal(rec.events(), events)
+
+
+def test_a_chunk_stored_without_blosc_is_read_as_stored(tmp_path, bulk):
+    # HDF5 skips an optional filter that cannot shrink a chunk and marks it in the mask
+    events = stream(7)
+    path = write(tmp_path / "r.h5", events)
+    with h5py.File(path, "r+") as f:
+        y = f["events/y"]
+        y.id.write_direct_chunk((65_536,), events["y"][65_536:131_072].tobytes(),
+                                filter_mask=1)
+    with Recording(path) as rec:
+        assert rec.h5["events/y"].id.read_direct_chunk((65_536,))[0] == 1
+        np.testing.assert_array_equal(rec.events(), events)
+        np.testing.assert_array_equal(hdf5_reads(rec, 0, N), events)
+
+
+def damage(path, column: str, row: int, raw: bytes, filter_mask: int = 0) -> None:
+    with h5py.File(path, "r+") as f:
+        f[f"events/{column}"].id.write_direct_chunk((row,), raw, filter_mask=filter_mask)
+
+
+def blosc_bytes(values: np.ndarray) -> bytes:
+    import blosc2
+
+    return blosc2.compress(values.tobytes(), typesize=values.itemsize)
+
+
+@pytest.mark.parametrize("how", ["junk", "truncated", "half a chunk", "unfiltered, short"])
+def test_a_damaged_chunk_is_refused_with_its_place(tmp_path, bulk, how):
+    events = stream(8)
+    path = write(tmp_path / "r.h5", events)
+    with h5py.File(path, "r") as f:
+        stored = f["events/x"].id.read_direct_chunk((131_072,))[1]
+    raw, mask = {
+        "junk": (bytes(np.random.default_rng(9).integers(0, 256, 4000, dtype=np.uint8)), 0),
+        "truncated": (stored[:len(stored) // 2], 0),
+        "half a chunk": (blosc_bytes(events["x"][131_072:131_072 + 32_768]), 0),
+        "unfiltered, short": (events["x"][131_072:131_072 + 100].tobytes(), 1),
+    }[how]
+    damage(path, "x", 131_072, raw, mask)
+    with Recording(path) as rec:
+        np.testing.assert_array_equal(rec.events(0, 131_072), events[:131_072])
+        with pytest.raises(CorruptFileError, match=r"chunk of /events/x at row 131072"):
+            rec.events()
+        # a failed read leaves no chunk half replaced behind (t's buffer was refilled
+        # before x failed: the chunk read before it must be read again)
+        np.testing.assert_array_equal(rec.events(65_536, 131_072), events[65_536:131_072])
+
+
+def test_reads_from_two_threads_at_once_are_each_right(tmp_path, bulk):
+    events = stream(11)
+    path = write(tmp_path / "r.h5", events)
+    errors = []
+    with Recording(path) as rec:
+        def reader(seed):
+            rng = np.random.default_rng(seed)
+            for _ in range(30):
+                a, b = sorted(rng.integers(0, N + 1, 2))
+                if not np.array_equal(rec.events(a, b), events[a:b]):
+                    errors.append((a, b))
+
+        threads = [threading.Thread(target=reader, args=(s,)) for s in (12, 13)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    assert not errors
+
+
+def test_pack_kernel_equals_numpy_packing():
+    rng = np.random.default_rng(14)
+    n = 10_000
+    t = rng.integers(np.iinfo(np.int64).min, np.iinfo(np.int64).max, n, dtype=np.int64,
+                     endpoint=True)
+    t[:2] = np.iinfo(np.int64).min, np.iinfo(np.int64).max
+    columns = [("t", t), ("x", rng.integers(0, 65_536, n).astype("<u2")),
+               ("y", rng.integers(0, 65_536, n).astype("<u2")),
+               ("p", rng.integers(0, 256, n).astype("u1"))]
+    expected = np.zeros(n, dtype=EVENT_DTYPE)
+    recording._pack(expected, columns)
+    for m in (n, 1, 0, 4097):  # the columns may be longer than the rows filled
+        got = np.zeros(m, dtype=EVENT_DTYPE)
+        values = dict(columns)
+        pack_kernel(got, values["t"], values["x"], values["y"], values["p"])
+        np.testing.assert_array_equal(got, expected[:m])
+    part = np.zeros(n, dtype=EVENT_DTYPE)
+    recording._pack_compiled(part[100:200], [(k, v[:100]) for k, v in columns])
+    np.testing.assert_array_equal(part[100:200], expected[:100])
+    untouched = np.concatenate([part[:100], part[200:]])
+    np.testing.assert_array_equal(untouched, np.zeros(len(untouched), dtype=EVENT_DTYPE))
+
+
+@settings(max_examples=20, deadline=None)
+@given(data=st.data())
+def test_damaged_bytes_give_events_or_a_corrupt_file_error(tmp_path_factory, data):
+    events = stream(15, 140_000)
+    path = write(tmp_path_factory.mktemp("bytes") / "r.h5", events)
+    raw = bytearray(path.read_bytes())
+    for _ in range(data.draw(st.integers(1, 4))):
+        at = data.draw(st.integers(len(raw) // 8, len(raw) - 1))  # mostly chunk bytes
+        junk = data.draw(st.binary(min_size=1, max_size=64))
+        raw[at:at + len(junk)] = junk
+    path.write_bytes(bytes(raw))
+    with mock.patch.object(recording, "LARGE_READ", 1000):  # no fixtures under @given
+        try:
+            rec = Recording(path)
+        except EventkitError:
+            return
+        with rec:
+            for a in (0, 65_536):
+                try:
+                    back = rec.events(a)
+                except CorruptFileError:
+                    continue
+                assert back.dtype == EVENT_DTYPE and len(back) == len(rec) - a
