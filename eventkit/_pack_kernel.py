@@ -21,3 +21,26 @@ def pack_kernel(out, t, x, y, p):
         row.x = x[i]
         row.y = y[i]
         row.p = p[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def unpack_kernel(events, t_offset, t, x, y, p):
+    """The columns of ``events`` (``t`` less ``t_offset``) into ``t``, ``x``, ``y``, ``p``;
+    returns whether ``t`` ever decreases, and the largest ``x`` and ``y`` (0 when empty)."""
+    decreases = False
+    x_max = 0
+    y_max = 0
+    previous = 0
+    for i in range(events.shape[0]):
+        row = events[i]
+        ti = row.t - t_offset
+        t[i] = ti
+        x[i] = row.x
+        y[i] = row.y
+        p[i] = row.p
+        if i > 0 and ti < previous:
+            decreases = True
+        previous = ti
+        x_max = max(x_max, row.x)
+        y_max = max(y_max, row.y)
+    return decreases, x_max, y_max

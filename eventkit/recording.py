@@ -47,13 +47,14 @@ READ_BLOCK = 1 << 20
 (one HDF5 read per column into a buffer, then packed into the events: memory beyond the
 result is bounded by this many events)."""
 
-LARGE_READ = 1 << 19
-"""Reads of at least this many events take the bulk path of :meth:`Recording.events`: the
-whole Blosc chunks are decompressed past HDF5 (:mod:`eventkit.h5chunks`) and the columns
-packed by a compiled kernel (:mod:`eventkit._pack_kernel`), 1.4x the throughput of HDF5 and
-NumPy (docs/performance.md, "I/O"). Each costs one import per process (python-blosc2 and
-numba, about 0.2 s each), which smaller reads, such as a replay's, do not pay. Both paths
-give the same events."""
+BULK_EVENTS = 1 << 19
+"""Reads and appends of at least this many events take the bulk path. A read
+(:meth:`Recording.events`) decompresses the whole Blosc chunks past HDF5
+(:mod:`eventkit.h5chunks`) and packs the columns with a compiled kernel; an append
+(:meth:`RecordingWriter.append`) takes the events apart and checks them in one compiled
+pass (:mod:`eventkit._pack_kernel`). Each costs one import per process (python-blosc2 and
+numba, about 0.2 s each), which smaller reads and appends, such as a replay's or a
+recorder's, do not pay; both paths give the same result (docs/performance.md, "I/O")."""
 
 UNPACK_ROWS = 1 << 14
 """Events taken apart into columns at a time by :meth:`RecordingWriter.append` (the block
@@ -142,27 +143,14 @@ class RecordingWriter(KeepOnSuccess):
         t_in = events["t"]
         if self._last_t is not None and t_in[0] < self._last_t:
             check_monotonic(t_in, previous=self._last_t, offset=self.n_events, where=where)
-        # Taken apart into contiguous columns, a cached block at a time: t relative to the
-        # offset (the first event's if not yet known), x, y, p; they go to the file without
-        # another copy. The checks run on them; the full ones, for their messages, only for
-        # a chunk that fails.
+        # Taken apart into contiguous columns (t relative to the offset, the first event's if
+        # not yet known), which go to the file without another copy; the checks run on them,
+        # the full ones, for their messages, only for a chunk that fails.
         t_offset = int(t_in[0]) if self.t_offset is None else self.t_offset
-        t = np.empty(len(events), dtype=np.int64)
-        columns = {name: np.empty(len(events), dtype=events.dtype[name]) for name in "xyp"}
-        for a in range(0, len(events), UNPACK_ROWS):  # a block at a time, in the CPU cache
-            block = events[a:a + UNPACK_ROWS]
-            part = t[a:a + UNPACK_ROWS]
-            if block.dtype["t"] == np.int64:
-                np.subtract(block["t"], t_offset, out=part)
-            else:
-                part[...] = block["t"]
-                part -= t_offset
-            for name, values in columns.items():
-                values[a:a + UNPACK_ROWS] = block[name]
-        if (t[1:] < t[:-1]).any():
+        t, columns, decreases, x_max, y_max = _columns(events, t_offset)
+        if decreases:
             check_monotonic(t_in, previous=self._last_t, offset=self.n_events, where=where)
-        if (int(columns["x"].max()) >= self.meta.sensor_width
-                or int(columns["y"].max()) >= self.meta.sensor_height):
+        if x_max >= self.meta.sensor_width or y_max >= self.meta.sensor_height:
             check_bounds(events, self.meta.sensor_width, self.meta.sensor_height,
                          offset=self.n_events, where=where)
         if self.t_offset is None:
@@ -312,7 +300,7 @@ class Recording:
         stop = self.n_events if stop is None else min(stop, self.n_events)
         start = min(max(start, 0), stop)
         out = np.empty(stop - start, dtype=EVENT_DTYPE)
-        large = stop - start >= LARGE_READ
+        large = stop - start >= BULK_EVENTS
         pack = _pack_compiled if large and self._columns_packed else _pack
         if large and self._chunks is not None:
             self._read_chunks(out, start, stop, pack)
@@ -430,6 +418,29 @@ class Recording:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _columns(events: np.ndarray, t_offset: int
+             ) -> tuple[np.ndarray, dict[str, np.ndarray], bool, int, int]:
+    """``t - t_offset`` (int64) and the other columns of ``events``, contiguous; whether
+    ``t`` decreases anywhere, and the largest ``x`` and ``y``."""
+    t = np.empty(len(events), dtype=np.int64)
+    columns = {name: np.empty(len(events), dtype=events.dtype[name]) for name in "xyp"}
+    if len(events) >= BULK_EVENTS and events.dtype == EVENT_DTYPE:
+        found = _compiled().unpack_kernel(events, t_offset, t, *columns.values())
+        return t, columns, bool(found[0]), int(found[1]), int(found[2])
+    for a in range(0, len(events), UNPACK_ROWS):  # a block at a time, in the CPU cache
+        block = events[a:a + UNPACK_ROWS]
+        part = t[a:a + UNPACK_ROWS]
+        if block.dtype["t"] == np.int64:
+            np.subtract(block["t"], t_offset, out=part)
+        else:
+            part[...] = block["t"]
+            part -= t_offset
+        for name, values in columns.items():
+            values[a:a + UNPACK_ROWS] = block[name]
+    return (t, columns, bool((t[1:] < t[:-1]).any()), int(columns["x"].max()),
+            int(columns["y"].max()))
 
 
 def _pack(out: np.ndarray, columns: list[tuple[str, np.ndarray]]) -> None:

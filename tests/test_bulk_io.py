@@ -1,7 +1,8 @@
-"""The bulk read path: whole Blosc chunks decompressed past HDF5, packed by a compiled kernel.
+"""The bulk paths of reads and appends of at least ``BULK_EVENTS`` events: whole Blosc chunks
+decompressed past HDF5, columns packed and taken apart by compiled kernels.
 
-Every result is compared with what HDF5 itself reads from the same file (the reads smaller
-than ``LARGE_READ``, and the original events), on files written every way a reader meets.
+Every result is compared with the path that smaller reads and appends take (HDF5 and NumPy)
+and with the original events, on files written every way a reader meets.
 """
 
 from __future__ import annotations
@@ -21,8 +22,13 @@ from hypothesis import strategies as st
 
 import eventkit.recording as recording
 from eventkit import h5chunks
-from eventkit._pack_kernel import pack_kernel
-from eventkit.errors import CorruptFileError, EventkitError
+from eventkit._pack_kernel import pack_kernel, unpack_kernel
+from eventkit.errors import (
+    CorruptFileError,
+    EventkitError,
+    NonMonotonicTimestampsError,
+    OutOfBoundsError,
+)
 from eventkit.events import EVENT_DTYPE, make_events
 from eventkit.recording import Recording, RecordingWriter
 
@@ -46,7 +52,7 @@ def write(path, events, compression="blosc"):
 @pytest.fixture
 def bulk(monkeypatch):
     """Every read of at least 1,000 events takes the bulk path."""
-    monkeypatch.setattr(recording, "LARGE_READ", 1000)
+    monkeypatch.setattr(recording, "BULK_EVENTS", 1000)
 
 
 def hdf5_reads(rec: Recording, start: int, stop: int) -> np.ndarray:
@@ -80,7 +86,7 @@ def test_large_reads_go_past_hdf5_and_small_ones_do_not(tmp_path, monkeypatch):
     monkeypatch.setattr(h5chunks, "read_chunk",
                         lambda path, ds, row, out, real=h5chunks.read_chunk:
                         read.append((ds.name, row)) or real(path, ds, row, out))
-    monkeypatch.setattr(recording, "LARGE_READ", 100_000)
+    monkeypatch.setattr(recording, "BULK_EVENTS", 100_000)
     with Recording(path) as rec:
         np.testing.assert_array_equal(rec.events(1000, 100_999), events[1000:100_999])
         assert not read
@@ -96,22 +102,22 @@ def test_a_small_read_imports_neither_blosc2_nor_numba(tmp_path):
     path = write(tmp_path / "r.h5", stream(4))
     code = textwrap.dedent(f"""
         import sys
-        from eventkit.recording import LARGE_READ, Recording
+        from eventkit.recording import BULK_EVENTS, Recording
         with Recording({str(path)!r}) as rec:
             for _, w in rec.iter_time_windows(50_000):
                 pass
             small = ("blosc2" in sys.modules, "numba" in sys.modules)
-            rec.events(0, LARGE_READ)
+            rec.events(0, BULK_EVENTS)
         print(small, ("blosc2" in sys.modules, "numba" in sys.modules))
     """)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
-    # the file is smaller than LARGE_READ: its whole read is small too
+    # the file is smaller than BULK_EVENTS: its whole read is small too
     assert done.stdout.split() == ["(False,", "False)", "(False,", "False)"]
 
 
 def test_a_read_of_large_read_events_imports_both(tmp_path):
-    n = recording.LARGE_READ
+    n = recording.BULK_EVENTS
     path = write(tmp_path / "r.h5", stream(5, n))
     code = textwrap.dedent(f"""
         import sys
@@ -259,7 +265,7 @@ def test_damaged_bytes_give_events_or_a_corrupt_file_error(tmp_path_factory, dat
         junk = data.draw(st.binary(min_size=1, max_size=64))
         raw[at:at + len(junk)] = junk
     path.write_bytes(bytes(raw))
-    with mock.patch.object(recording, "LARGE_READ", 1000):  # no fixtures under @given
+    with mock.patch.object(recording, "BULK_EVENTS", 1000):  # no fixtures under @given
         try:
             rec = Recording(path)
         except EventkitError:
@@ -271,3 +277,63 @@ def test_damaged_bytes_give_events_or_a_corrupt_file_error(tmp_path_factory, dat
                 except CorruptFileError:
                     continue
                 assert back.dtype == EVENT_DTYPE and len(back) == len(rec) - a
+
+
+def written(path, events, parts: int) -> dict[str, np.ndarray]:
+    with RecordingWriter(path, width=128, height=128, source="test") as w:
+        for part in np.array_split(events, parts):
+            w.append(part)
+    with h5py.File(path, "r") as f:
+        return {name: f[name][()] for name in ("events/t", "events/x", "events/y",
+                                                "events/p", "ms_to_idx", "t_offset")}
+
+
+def test_bulk_appends_write_what_numpy_appends_write(tmp_path, monkeypatch):
+    events = stream(16)
+    events["t"] += 10**15  # an offset of its own
+    numpy_path = written(tmp_path / "a.h5", events, 7)
+    monkeypatch.setattr(recording, "BULK_EVENTS", 1000)
+    bulk_path = written(tmp_path / "b.h5", events, 7)
+    assert numpy_path.keys() == bulk_path.keys()
+    for name, values in numpy_path.items():
+        np.testing.assert_array_equal(bulk_path[name], values, err_msg=name)
+    np.testing.assert_array_equal(bulk_path["events/t"], events["t"] - events["t"][0])
+
+
+@pytest.mark.parametrize("bulk", [False, True], ids=["numpy", "bulk"])
+def test_bulk_appends_refuse_what_numpy_appends_refuse(tmp_path, monkeypatch, bulk):
+    if bulk:
+        monkeypatch.setattr(recording, "BULK_EVENTS", 1000)
+    events = stream(17, 5000)
+    events["t"][3001] = events["t"][3000] - 1
+    with pytest.raises(NonMonotonicTimestampsError, match="at event index 3001 ") as e:
+        written(tmp_path / "a.h5", events, 1)
+    assert e.value.index == 3001
+    events = stream(18, 5000)
+    events["y"][4321] = 128
+    with pytest.raises(OutOfBoundsError, match=r"event index 4321 at \(x=\d+, y=128\)"):
+        written(tmp_path / "b.h5", events, 1)
+    assert not list(tmp_path.iterdir())  # nothing left behind
+
+
+def test_unpack_kernel_equals_numpy_unpacking():
+    rng = np.random.default_rng(19)
+    n = 5000
+    events = np.zeros(n, dtype=EVENT_DTYPE)
+    events["t"] = np.sort(rng.integers(-2**62, 2**62, n))
+    events["x"] = rng.integers(0, 65_536, n)
+    events["y"] = rng.integers(0, 65_536, n)
+    events["p"] = rng.integers(0, 256, n)
+    events["x"][17], events["y"][4000] = 65_535, 65_535
+    for t_offset, chosen in ((0, events), (-2**62, events), (12345, events[::3]),
+                             (0, events[:1]), (0, events[:0])):
+        columns = [np.full(len(chosen), 7, dtype=EVENT_DTYPE[name]) for name in "txyp"]
+        found = unpack_kernel(chosen, t_offset, *columns)
+        np.testing.assert_array_equal(columns[0], chosen["t"] - t_offset)
+        for name, values in zip("xyp", columns[1:], strict=True):
+            np.testing.assert_array_equal(values, chosen[name])
+        assert found == (False, int(chosen["x"].max(initial=0)), int(chosen["y"].max(initial=0)))
+    shuffled = events.copy()
+    shuffled["t"][2500], shuffled["t"][2501] = shuffled["t"][2501], shuffled["t"][2500] - 1
+    columns = [np.empty(n, dtype=EVENT_DTYPE[name]) for name in "txyp"]
+    assert unpack_kernel(shuffled, 0, *columns)[0]
