@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -50,11 +51,18 @@ result is bounded by this many events)."""
 BULK_EVENTS = 1 << 19
 """Reads and appends of at least this many events take the bulk path. A read
 (:meth:`Recording.events`) decompresses the whole Blosc chunks past HDF5
-(:mod:`eventkit.h5chunks`) and packs the columns with a compiled kernel; an append
-(:meth:`RecordingWriter.append`) takes the events apart and checks them in one compiled
-pass (:mod:`eventkit._pack_kernel`). Each costs one import per process (python-blosc2 and
-numba, about 0.2 s each), which smaller reads and appends, such as a replay's or a
-recorder's, do not pay; both paths give the same result (docs/performance.md, "I/O")."""
+(:mod:`eventkit.h5chunks`; python-blosc2 is imported by the first such read, about 0.2 s);
+with :data:`COMPILED_IO`, reads pack and appends (:meth:`RecordingWriter.append`) take the
+events apart and check them with compiled kernels (:mod:`eventkit._pack_kernel`). Smaller
+reads and appends, such as a replay's or a recorder's, stay on HDF5 and NumPy. Every path
+gives the same result (docs/performance.md, "I/O")."""
+
+COMPILED_IO: bool | None = None
+"""Whether bulk reads and appends use the compiled kernels. ``None`` (the default): where
+numba is already imported in the process (the spiking network, the recorder and the replay
+import it), since importing it and loading a first kernel costs about 0.5 s, more than a
+conversion of a hundred million events saves (1-3 ms per million); ``True`` or ``False``
+to choose."""
 
 UNPACK_ROWS = 1 << 14
 """Events taken apart into columns at a time by :meth:`RecordingWriter.append` (the block
@@ -301,7 +309,7 @@ class Recording:
         start = min(max(start, 0), stop)
         out = np.empty(stop - start, dtype=EVENT_DTYPE)
         large = stop - start >= BULK_EVENTS
-        pack = _pack_compiled if large and self._columns_packed else _pack
+        pack = _pack_compiled if large and self._columns_packed and _use_compiled() else _pack
         if large and self._chunks is not None:
             self._read_chunks(out, start, stop, pack)
         else:
@@ -426,7 +434,7 @@ def _columns(events: np.ndarray, t_offset: int
     ``t`` decreases anywhere, and the largest ``x`` and ``y``."""
     t = np.empty(len(events), dtype=np.int64)
     columns = {name: np.empty(len(events), dtype=events.dtype[name]) for name in "xyp"}
-    if len(events) >= BULK_EVENTS and events.dtype == EVENT_DTYPE:
+    if len(events) >= BULK_EVENTS and events.dtype == EVENT_DTYPE and _use_compiled():
         found = _compiled().unpack_kernel(events, t_offset, t, *columns.values())
         return t, columns, bool(found[0]), int(found[1]), int(found[2])
     for a in range(0, len(events), UNPACK_ROWS):  # a block at a time, in the CPU cache
@@ -458,9 +466,13 @@ def _pack_compiled(out: np.ndarray, columns: list[tuple[str, np.ndarray]]) -> No
     _compiled().pack_kernel(out, values["t"], values["x"], values["y"], values["p"])
 
 
+def _use_compiled() -> bool:
+    return "numba" in sys.modules if COMPILED_IO is None else COMPILED_IO
+
+
 @functools.cache
 def _compiled():
-    # Imported on first use: numba costs about 0.2 s, which small reads never need to pay.
+    # Imported on first use: see COMPILED_IO.
     from eventkit import _pack_kernel
 
     return _pack_kernel

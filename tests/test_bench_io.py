@@ -16,21 +16,22 @@ def rows() -> list[dict]:
 
 
 def test_io_rows_report_the_median_round_and_the_spread(rows):
-    assert [r["measure"] for r in rows] == ["write", "read (1M-event chunks)",
-                                            "iterate 50 ms windows (subprocess)"]
-    for row, rounds in zip(rows, (3, 3, 2), strict=True):
+    assert [r["measure"] for r in rows] == [
+        "write", "read (1M-event chunks)", "write, NumPy (no numba loaded)",
+        "read, NumPy packing (no numba loaded)", "iterate 50 ms windows (subprocess)"]
+    for row, rounds in zip(rows, (3, 3, 3, 3, 2), strict=True):
         times = row["all_seconds"]
         assert row["rounds"] == len(times) == rounds
         assert row["seconds"] == statistics.median(times)
         assert row["seconds_min"] == min(times) <= row["seconds"] <= row["seconds_max"]
         assert row["events_per_s_min"] <= row["events_per_s"] <= row["events_per_s_max"]
     assert rows[0]["events"] == 50_000 and 0 < rows[0]["bytes_per_event"] < 13
-    assert rows[2]["peak_rss_increase_bytes"] >= 0 and rows[2]["largest_window_bytes"] > 0
+    assert rows[4]["peak_rss_increase_bytes"] >= 0 and rows[4]["largest_window_bytes"] > 0
 
 
 def test_io_markdown_prints_the_median_with_the_range(rows):
     lines = summary_markdown([row | {"machine": "M"} for row in rows]).splitlines()
-    for row, rounds in zip(rows, (3, 3, 2), strict=True):
+    for row, rounds in zip(rows, (3, 3, 3, 3, 2), strict=True):
         rate = row["events_per_s"] / 1e6
         spread = f"{row['events_per_s_min'] / 1e6:.1f}–{row['events_per_s_max'] / 1e6:.1f}"
         assert (f"| I/O: {row['measure']} | {rate:.1f} M events/s (median of {rounds} "

@@ -51,8 +51,9 @@ def write(path, events, compression="blosc"):
 
 @pytest.fixture
 def bulk(monkeypatch):
-    """Every read of at least 1,000 events takes the bulk path."""
+    """Every read and append of at least 1,000 events takes the bulk path, compiled."""
     monkeypatch.setattr(recording, "BULK_EVENTS", 1000)
+    monkeypatch.setattr(recording, "COMPILED_IO", True)
 
 
 def hdf5_reads(rec: Recording, start: int, stop: int) -> np.ndarray:
@@ -116,19 +117,43 @@ def test_a_small_read_imports_neither_blosc2_nor_numba(tmp_path):
     assert done.stdout.split() == ["(False,", "False)", "(False,", "False)"]
 
 
-def test_a_read_of_large_read_events_imports_both(tmp_path):
+@pytest.mark.parametrize("numba_first", [False, True], ids=["cold", "numba-loaded"])
+def test_bulk_reads_and_appends_use_the_kernels_only_where_numba_is_loaded(tmp_path,
+                                                                           numba_first):
     n = recording.BULK_EVENTS
     path = write(tmp_path / "r.h5", stream(5, n))
     code = textwrap.dedent(f"""
         import sys
-        from eventkit.recording import Recording
+        if {numba_first}:
+            import numba
+        from eventkit.recording import Recording, RecordingWriter
         with Recording({str(path)!r}) as rec:
-            rec.events()
-        print("blosc2" in sys.modules, "numba" in sys.modules)
+            events = rec.events()
+        read = ("blosc2" in sys.modules, "eventkit._pack_kernel" in sys.modules)
+        with RecordingWriter({str(tmp_path / "w.h5")!r}, width=128, height=128,
+                             source="test") as w:
+            w.append(events)
+        print(read, "numba" in sys.modules, "eventkit._pack_kernel" in sys.modules)
     """)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
-    assert done.stdout.split() == ["True", "True"]
+    # blosc2 decompresses the chunks either way; the kernels need numba already there
+    assert done.stdout.split() == ["(True,", f"{numba_first})", f"{numba_first}",
+                                   f"{numba_first}"]
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_compiled_io_chooses_the_path_and_both_give_the_same(tmp_path, monkeypatch, compiled):
+    monkeypatch.setattr(recording, "BULK_EVENTS", 1000)
+    monkeypatch.setattr(recording, "COMPILED_IO", compiled)
+    used = []
+    kernels = recording._compiled()
+    monkeypatch.setattr(recording, "_compiled", lambda: used.append(1) or kernels)
+    events = stream(20)
+    path = write(tmp_path / "r.h5", events)
+    with Recording(path) as rec:
+        np.testing.assert_array_equal(rec.events(), events)
+    assert bool(used) == compiled
 
 
 def test_chunk_rows_accepts_blosc_alone_in_native_order(tmp_path):
@@ -265,7 +290,8 @@ def test_damaged_bytes_give_events_or_a_corrupt_file_error(tmp_path_factory, dat
         junk = data.draw(st.binary(min_size=1, max_size=64))
         raw[at:at + len(junk)] = junk
     path.write_bytes(bytes(raw))
-    with mock.patch.object(recording, "BULK_EVENTS", 1000):  # no fixtures under @given
+    with (mock.patch.object(recording, "BULK_EVENTS", 1000),  # no fixtures under @given
+          mock.patch.object(recording, "COMPILED_IO", True)):
         try:
             rec = Recording(path)
         except EventkitError:
@@ -293,6 +319,7 @@ def test_bulk_appends_write_what_numpy_appends_write(tmp_path, monkeypatch):
     events["t"] += 10**15  # an offset of its own
     numpy_path = written(tmp_path / "a.h5", events, 7)
     monkeypatch.setattr(recording, "BULK_EVENTS", 1000)
+    monkeypatch.setattr(recording, "COMPILED_IO", True)
     bulk_path = written(tmp_path / "b.h5", events, 7)
     assert numpy_path.keys() == bulk_path.keys()
     for name, values in numpy_path.items():
@@ -304,6 +331,7 @@ def test_bulk_appends_write_what_numpy_appends_write(tmp_path, monkeypatch):
 def test_bulk_appends_refuse_what_numpy_appends_refuse(tmp_path, monkeypatch, bulk):
     if bulk:
         monkeypatch.setattr(recording, "BULK_EVENTS", 1000)
+        monkeypatch.setattr(recording, "COMPILED_IO", True)
     events = stream(17, 5000)
     events["t"][3001] = events["t"][3000] - 1
     with pytest.raises(NonMonotonicTimestampsError, match="at event index 3001 ") as e:

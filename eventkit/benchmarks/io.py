@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+import eventkit.recording as recording
 from eventkit.events import make_events
 from eventkit.h5out import DEFAULT_COMPRESSION
 from eventkit.recording import Recording, RecordingWriter
@@ -91,38 +92,59 @@ def run(n_events: int = 10_000_000, *, compression: str = DEFAULT_COMPRESSION, r
 
     Each of ``rounds`` rounds writes a new file (``RecordingWriter.append`` of 1M-event
     chunks, close included) and reads it back (``Recording.iter_chunks(1_000_000)``, open
-    included); a first, untimed round of one chunk loads the Blosc plugin. The 50 ms windows
+    included), once with the compiled kernels (as in a process that has numba loaded) and
+    once without (``eventkit.recording.COMPILED_IO``), interleaved; a first, untimed round
+    of one chunk loads the Blosc plugin, python-blosc2 and the kernels. The 50 ms windows
     are iterated ``window_rounds`` times, each in a fresh subprocess (start-up included).
     Rows carry the median round (``seconds``, ``events_per_s``), the spread
     (``seconds_min``/``seconds_max``, ``events_per_s_min``/``events_per_s_max``),
     ``rounds`` and ``all_seconds``.
     """
-    with tempfile.TemporaryDirectory() as tmp:
-        chunks = list(generated_stream(n_events))
-        warm = Path(tmp) / "warm.h5"
-        _write(warm, chunks[:1], compression)
-        _read(warm)
-        writes, reads = [], []
-        for i in range(rounds):  # interleaved, so that both see the same moments of load
-            path = Path(tmp) / f"bench{i}.h5"
-            writes.append(_write(path, chunks, compression))
+    chosen = recording.COMPILED_IO
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            rows = _rounds(Path(tmp), n_events, compression, rounds, window_rounds)
+    finally:
+        recording.COMPILED_IO = chosen
+    return rows
+
+
+def _rounds(tmp: Path, n_events: int, compression: str, rounds: int, window_rounds: int
+            ) -> list[dict]:
+    chunks = list(generated_stream(n_events))
+    warm = tmp / "warm.h5"
+    recording.COMPILED_IO = True
+    _write(warm, chunks[:1], compression)  # 1 M events: a bulk read and append
+    _read(warm)
+    times: dict[tuple[str, bool], list[float]] = {}
+    for i in range(rounds):  # interleaved, so that all see the same moments of load
+        for compiled in (True, False):
+            recording.COMPILED_IO = compiled
+            path = tmp / f"bench{i}-{compiled}.h5"
+            times.setdefault(("write", compiled), []).append(_write(path, chunks, compression))
             size = path.stat().st_size
             seconds, n_read = _read(path)
-            reads.append(seconds)
-            if i + 1 < rounds:
+            times.setdefault(("read", compiled), []).append(seconds)
+            if i + 1 < rounds or not compiled:
                 path.unlink()
-        del chunks
-        windows, memory = [], []
-        for _ in range(window_rounds):
-            start = time.perf_counter()
-            memory.append(_window_memory(path))
-            windows.append(time.perf_counter() - start)
+    last = tmp / f"bench{rounds - 1}-True.h5"
+    del chunks
+    recording.COMPILED_IO = None
+    windows, memory = [], []
+    for _ in range(window_rounds):
+        start = time.perf_counter()
+        memory.append(_window_memory(last))
+        windows.append(time.perf_counter() - start)
     base = {"benchmark": "io", "events": n_events, "compression": compression}
     peak = {key: max(m[key] for m in memory) for key in memory[0]}
+    size_row = {"file_bytes": size, "bytes_per_event": size / n_events}
     return [
-        base | {"measure": "write"} | _spread(writes, n_events)
-        | {"file_bytes": size, "bytes_per_event": size / n_events},
-        base | {"measure": "read (1M-event chunks)"} | _spread(reads, n_read),
+        base | {"measure": "write"} | _spread(times["write", True], n_events) | size_row,
+        base | {"measure": "read (1M-event chunks)"} | _spread(times["read", True], n_read),
+        base | {"measure": "write, NumPy (no numba loaded)"}
+        | _spread(times["write", False], n_events) | size_row,
+        base | {"measure": "read, NumPy packing (no numba loaded)"}
+        | _spread(times["read", False], n_read),
         base | {"measure": "iterate 50 ms windows (subprocess)"}
         | _spread(windows, peak["events"])
         | {"peak_rss_increase_bytes": peak["peak_rss_increase"],
