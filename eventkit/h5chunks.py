@@ -8,8 +8,9 @@ buffer, which stays in the CPU cache for packing (docs/performance.md, "I/O").
 
 Only a dataset that :func:`chunk_rows` accepts takes this path: 1-D, chunked, Blosc
 (filter 32001, the one hdf5plugin registers) as its only filter, stored in the machine's
-byte order. Everything else, and the partial chunks at the ends of a read, are read by HDF5
-(:func:`eventkit.h5in.read_into`), which is also the reference the tests compare with.
+byte order; and only reads of at least ``eventkit.recording.BULK_EVENTS`` events.
+Everything else is read by HDF5 (:func:`eventkit.h5in.read_into`), which is also the
+reference the tests compare with.
 """
 
 from __future__ import annotations
@@ -49,8 +50,9 @@ def chunk_rows(ds: h5py.Dataset) -> int | None:
 
 
 class LastChunk:
-    """The chunk of each column read last, decompressed: consecutive reads within one chunk
-    (windows of a few thousand events) decompress it once, as HDF5's chunk cache did.
+    """The chunk of each column read last, decompressed: consecutive reads that share a
+    chunk (``iter_chunks``, whose blocks need not end on a chunk's boundary) decompress it
+    once, as HDF5's chunk cache would.
 
     Not for concurrent use without holding :attr:`lock`: :meth:`read` refills the buffers
     it returned before.
