@@ -127,9 +127,9 @@ def _rounds(tmp: Path, n_events: int, compression: str, rounds: int, window_roun
             times.setdefault(("read", compiled), []).append(seconds)
             if i + 1 < rounds or not compiled:
                 path.unlink()
-    last = tmp / f"bench{rounds - 1}-True.h5"
+            else:
+                last = path  # kept for the windows
     del chunks
-    recording.COMPILED_IO = None
     windows, memory = [], []
     for _ in range(window_rounds):
         start = time.perf_counter()
