@@ -1,8 +1,10 @@
 """Named suites of closed-loop recordings, and building them into a folder.
 
 A suite is a list of entries ``(name, scene, seed, duration_s)`` in ``suites.json`` beside
-this file. ``build_suite`` records each entry into ``DIR/<name>.h5``, skipping files that
-are already complete, so an interrupted build resumes where it stopped.
+this file, or the short form ``"KIND:FIRST-LAST:DURATION"`` (``"clutter:0-19:150"``: the
+scenes ``make_scene(KIND, seed)`` for seeds FIRST to LAST, named ``KIND-<seed:03d>``).
+``build_suite`` records each entry into ``DIR/<name>.h5``, skipping files that are already
+complete, so an interrupted build resumes where it stopped.
 """
 
 from __future__ import annotations

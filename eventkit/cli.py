@@ -139,8 +139,10 @@ def _add_record(sub) -> None:
                        description="Simulate the snake crawling toward a pole, seeing only "
                        "through an emulated DVS and steering by the online perception chain; "
                        "write everything into a schema-1 recording.")
-    p.add_argument("--scene", default="paper-case2",
-                   help="paper-case1, paper-case2 or random (default paper-case2)")
+    p.add_argument("--scene", default="paper-case2", metavar="NAME|FILE",
+                   help="paper-case1, paper-case2, random, clutter (default paper-case2), a "
+                   "scene file .json (docs/simulator.md, 'Scene files') or a recording .h5 "
+                   "whose scene is reused")
     p.add_argument("--duration", type=float, default=120.0, help="time limit, simulated s")
     p.add_argument("--out", required=True, help="output .h5 file")
     p.add_argument("--seed", type=int, default=0)

@@ -1,67 +1,112 @@
-"""The scene model: the task (a room, a target pole, distractors) and the pole's ground truth.
+"""The scene model: the task (a room, a target pole, look-alikes, distractors) and its JSON.
 
-A :class:`Scene` is a frozen description; :func:`make_scene` builds the paper's two cases
-(Sect. 6) and seeded random ones. The ground-truth helpers (:func:`pole_depth`,
-:func:`pole_distance`, :func:`pole_columns`, :func:`pole_ground_truth`) and the quaternion
-helpers are pure functions of a camera pose and a pole. Nothing here imports MuJoCo: the
-simulator turns a scene into MJCF (:func:`recorders.scenes.scene_mjcf`), and readers parse
-the scene a recording stores (``/scene``, :meth:`Scene.from_json`) without it.
+A :class:`Scene` is a frozen description of everything in the world but the robot. Its JSON
+(:meth:`Scene.to_json`) is what a recording stores in ``/scene`` and what a scene file holds
+(``eventkit record --scene FILE.json``, :mod:`eventkit.scenefile`); :meth:`Scene.from_dict`
+reads it strictly: a field left out takes its default, an unknown field, a wrong type or a bad
+value is a one-line :class:`~eventkit.errors.ConfigError` naming the field.
+
+The scenes themselves are made by :func:`eventkit.scenegen.make_scene` (the paper's two
+cases, seeded random and clutter scenes); the pole's ground truth is
+:mod:`eventkit.groundtruth`. Nothing here imports MuJoCo: the simulator turns a scene into
+MJCF (:func:`recorders.scenes.scene_mjcf`), and readers parse the scene a recording stores
+without it.
 
 Notes
 -----
-World frame: metres, z up, the robot starts at the paper's DVS position heading +y.
-
-Camera pose: ``camera_pos`` (3,) is the DVS optical centre in the world; ``camera_quat`` (4,)
-is ``(w, x, y, z)`` of the camera frame in the computer-vision convention: ``x`` = image right,
-``y`` = image down, ``z`` = the optical axis (forward). (MuJoCo's own camera frame has ``y`` up
-and looks along ``−z``; :mod:`recorders.physics` converts.)
-
-Image coordinates: px from the top-left, in pixel-index coordinates as the events carry
-them (the centre of pixel ``i`` is at ``i``), so the optical axis is at column 63.5, row 63.5
-(``eventkit.camera.Camera``'s ``cx``, ``cy``), and a detector's columns compare with these
-directly.
+World frame: metres, z up, the robot starts at the paper's DVS position (:data:`START_XY`)
+heading +y. A pole may move: it travels in a straight line at :attr:`Pole.velocity_mps` from
+t = 0, kinematically (nothing pushes it off its path); :meth:`Pole.at` places it at a time.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import json
 import math
+import types
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
-import numpy as np
-
-from eventkit.camera import Camera
 from eventkit.errors import ConfigError
-
-SCENE_NAMES = ("paper-case1", "paper-case2", "random")
-"""Names :func:`make_scene` knows."""
 
 FLOOR_KINDS = ("plain", "tiles", "checker")
 """Floor textures: uniform, low-contrast tiles (default), high-contrast checker."""
 
+START_XY = (-0.021, -0.920)
+"""The DVS's start, m (the paper, Sect. 6): the robot starts here heading +y, its body
+straight behind it along −y."""
+
+ROBOT_BEHIND_M = 1.5
+"""How far behind :data:`START_XY` the room must reach (the snake's 1.28 m body and a
+margin), m (ours)."""
+
+DOCS = 'docs/simulator.md, "Scene files"'
+"""Where the scene format is described (named in error messages)."""
+
 RGB = tuple[float, float, float]
 
 
-def _rgb(v: float) -> RGB:
+def grey(v: float) -> RGB:
+    """The colour ``(v, v, v)`` (floats)."""
     return (float(v), float(v), float(v))
+
+
+class SceneFieldError(ConfigError):
+    """A field of a scene object has a bad value.
+
+    Attributes
+    ----------
+    owner : str
+        The object, as a scene file names it at the top level (``pole``, ``floor``, ...).
+    field : str
+        The field within it (``radius``; a scene-level check names a path: ``pole.x``).
+    reason : str
+        What is wrong and what to do.
+    """
+
+    def __init__(self, owner: str, field: str, reason: str):
+        super().__init__(f"{owner}.{field}: {reason}" if owner else f"{field}: {reason}")
+        self.owner, self.field, self.reason = owner, field, reason
+
+    def __reduce__(self):
+        return type(self), (self.owner, self.field, self.reason)
+
+
+def _check_positive(owner: str, name: str, value) -> None:
+    if not value > 0:
+        raise SceneFieldError(owner, name, f"must be > 0, got {value}")
+
+
+def _check_finite(owner: str, name: str, *values) -> None:
+    if not all(math.isfinite(v) for v in values):
+        raise SceneFieldError(owner, name, f"must be finite, got {values}")
+
+
+def _check_rgb(owner: str, name: str, rgb) -> None:
+    if len(rgb) != 3 or not all(0.0 <= c <= 1.0 for c in rgb):
+        raise SceneFieldError(owner, name, f"must be 3 numbers from 0 to 1 (red, green, blue), "
+                                           f"got {list(rgb)}")
 
 
 @dataclass(frozen=True, kw_only=True)
 class Pole:
-    """A vertical cylinder standing on the floor.
+    """A vertical cylinder standing on the floor (the target, or a look-alike).
 
     Examples
     --------
     >>> Pole(x=0.574, y=1.55).centre
     (0.574, 1.55, 1.2)
+    >>> p = Pole(x=0.0, y=2.0, velocity_mps=(0.01, 0.0))
+    >>> (p.at(10.0).x, p.at(10.0).y), p.moving
+    ((0.1, 2.0), True)
     """
 
     x: float
-    """Axis position, m (paper, Sect. 6: ±0.574)."""
+    """Axis position at t = 0, m (paper, Sect. 6: ±0.574)."""
     y: float
-    """Axis position, m (paper, Sect. 6: 1.550)."""
+    """Axis position at t = 0, m (paper, Sect. 6: 1.550)."""
     radius: float = 0.05
     """Radius, m (ours: the paper gives none; 0.05 m gives the widths the prototype measured,
     ≈ 4 px at 2.5 m and 20 px at 0.5 m, since w ≈ f·2r/d = 100.5·0.1/d; docs/design.md)."""
@@ -71,16 +116,40 @@ class Pole:
     taller than the DVS's view at the start, so the pole spans the image's height)."""
     rgb: RGB = (0.15, 0.15, 0.15)
     """Colour (ours: a dark pole against light walls, so both edges have high contrast)."""
+    velocity_mps: tuple[float, float] = (0.0, 0.0)
+    """Velocity in the floor plane (x, y), m/s, constant from t = 0 (ours: 0, the paper's
+    poles stand still). A moving pole is kinematic: it follows its line whatever touches it."""
 
     def __post_init__(self):
-        if not (self.radius > 0 and self.height > 0):
-            raise ConfigError(f"pole: radius and height must be positive, got "
-                              f"{self.radius}, {self.height}")
+        _check_finite("pole", "x", self.x)
+        _check_finite("pole", "y", self.y)
+        _check_positive("pole", "radius", self.radius)
+        _check_positive("pole", "height", self.height)
+        _check_rgb("pole", "rgb", self.rgb)
+        if len(self.velocity_mps) != 2:
+            raise SceneFieldError("pole", "velocity_mps", f"must be 2 numbers [vx, vy] in m/s, "
+                                                          f"got {list(self.velocity_mps)}")
+        _check_finite("pole", "velocity_mps", *self.velocity_mps)
 
     @property
     def centre(self) -> tuple[float, float, float]:
-        """Centre of the cylinder, m (the paper's "position")."""
+        """Centre of the cylinder at t = 0, m (the paper's "position")."""
         return (self.x, self.y, self.height / 2)
+
+    @property
+    def moving(self) -> bool:
+        """Whether the pole moves (a velocity other than zero)."""
+        return tuple(self.velocity_mps) != (0.0, 0.0)
+
+    def at(self, t_s: float) -> Pole:
+        """The pole at time ``t_s`` (s since the start): its axis moved by ``velocity_mps ·
+        t_s``, the same velocity (so ``p.at(a).at(b) == p.at(a + b)`` up to rounding). A pole
+        that does not move is returned itself, so static scenes compute exactly as before.
+        """
+        if not self.moving:
+            return self
+        vx, vy = self.velocity_mps
+        return dataclasses.replace(self, x=self.x + vx * t_s, y=self.y + vy * t_s)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -110,9 +179,11 @@ class Floor:
 
     def __post_init__(self):
         if self.kind not in FLOOR_KINDS:
-            raise ConfigError(f"floor.kind={self.kind!r}: expected one of {FLOOR_KINDS}")
-        if not self.tile_m > 0:
-            raise ConfigError(f"floor.tile_m must be positive, got {self.tile_m}")
+            raise SceneFieldError("floor", "kind", f"{self.kind!r}: expected one of "
+                                                   f"{', '.join(FLOOR_KINDS)}")
+        _check_positive("floor", "tile_m", self.tile_m)
+        _check_rgb("floor", "rgb1", self.rgb1)
+        _check_rgb("floor", "rgb2", self.rgb2)
 
     @classmethod
     def named(cls, kind: str) -> Floor:
@@ -122,17 +193,21 @@ class Floor:
         measured (docs/design.md).
         """
         if kind == "plain":
-            return cls(kind="plain", rgb1=_rgb(0.5), rgb2=_rgb(0.5))
+            return cls(kind="plain", rgb1=grey(0.5), rgb2=grey(0.5))
         if kind == "tiles":
             return cls()
         if kind == "checker":
-            return cls(kind="checker", rgb1=_rgb(0.8), rgb2=_rgb(0.2), tile_m=0.25)
+            return cls(kind="checker", rgb1=grey(0.8), rgb2=grey(0.2), tile_m=0.25)
         raise ConfigError(f"floor {kind!r}: expected one of {FLOOR_KINDS}")
 
 
 @dataclass(frozen=True, kw_only=True)
 class Room:
-    """Walls around the scene (plain boxes) and a uniform sky above them."""
+    """Walls around the scene (plain boxes) and a uniform sky above them.
+
+    The room must hold the robot: its start (:data:`START_XY`) at least 0.3 m from the side
+    walls and :data:`ROBOT_BEHIND_M` from the south wall.
+    """
 
     x_min: float = -3.0
     """West wall, m (ours: an indoor room, paper Sect. 6; 3 m either side of the start)."""
@@ -148,6 +223,34 @@ class Room:
     """Wall colour (ours: light, so a dark pole stands out)."""
     sky_rgb: RGB = (0.6, 0.6, 0.6)
     """Colour above the walls (an unlit skybox, ours)."""
+
+    def __post_init__(self):
+        _check_finite("room", "x_min", self.x_min)
+        _check_finite("room", "y_min", self.y_min)
+        sx, sy = START_XY
+        if not self.x_min <= sx - 0.3:
+            raise SceneFieldError("room", "x_min", f"{self.x_min} leaves no room for the robot, "
+                                                   f"which starts at x = {sx}: make it <= "
+                                                   f"{sx - 0.3:.3f}")
+        if not self.x_max >= sx + 0.3:
+            raise SceneFieldError("room", "x_max", f"{self.x_max} leaves no room for the robot, "
+                                                   f"which starts at x = {sx}: make it >= "
+                                                   f"{sx + 0.3:.3f}")
+        if not self.y_min <= sy - ROBOT_BEHIND_M:
+            raise SceneFieldError("room", "y_min", f"{self.y_min} cuts through the robot's "
+                                                   f"body (start y = {sy}, 1.3 m long): make "
+                                                   f"it <= {sy - ROBOT_BEHIND_M:.3f}")
+        if not self.y_max >= sy + 0.3:
+            raise SceneFieldError("room", "y_max", f"{self.y_max} leaves no room ahead of the "
+                                                   f"robot: make it >= {sy + 0.3:.3f}")
+        _check_positive("room", "wall_height", self.wall_height)
+        _check_rgb("room", "wall_rgb", self.wall_rgb)
+        _check_rgb("room", "sky_rgb", self.sky_rgb)
+
+    def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
+        """Whether the point ``(x, y)`` lies inside the walls, ``margin`` m clear of them."""
+        return (self.x_min + margin < x < self.x_max - margin
+                and self.y_min + margin < y < self.y_max - margin)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -168,23 +271,51 @@ class Lighting:
     direction: tuple[float, float, float] = (0.3, 0.5, -1.0)
     """Direction the light travels, world (ours: from behind-left and above)."""
 
+    def __post_init__(self):
+        for name in ("ambient", "diffuse"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise SceneFieldError("lighting", name, f"must be from 0 to 1, got {v}")
+        d = self.direction
+        if len(d) != 3 or not all(math.isfinite(v) for v in d) or not any(d):
+            raise SceneFieldError("lighting", "direction", f"must be 3 finite numbers, not all "
+                                                           f"0 (a direction), got {list(d)}")
+
 
 @dataclass(frozen=True, kw_only=True)
 class Distractor:
     """A static object that is not the target: a box or a cylinder resting on the floor."""
 
     kind: Literal["box", "cylinder"]
-    """Shape."""
+    """Shape (no default: a distractor must say what it is)."""
     x: float
-    """Centre, m."""
+    """Centre, m (no default)."""
     y: float
-    """Centre, m."""
+    """Centre, m (no default)."""
     size: tuple[float, float, float]
-    """Box: half sizes (x, y, z), m; cylinder: (radius, radius, half height), m."""
+    """Box: half sizes (x, y, z), m; cylinder: (radius, radius, half height), m (no default)."""
     yaw_deg: float = 0.0
-    """Rotation about z, deg."""
+    """Rotation about z, deg (ours: axis-aligned)."""
     rgb: RGB = (0.5, 0.5, 0.5)
-    """Colour."""
+    """Colour (ours: mid grey)."""
+
+    def __post_init__(self):
+        if self.kind not in ("box", "cylinder"):
+            raise SceneFieldError("distractor", "kind", f"{self.kind!r}: expected box or "
+                                                        "cylinder")
+        _check_finite("distractor", "x", self.x)
+        _check_finite("distractor", "y", self.y)
+        if len(self.size) != 3 or not all(v > 0 for v in self.size):
+            raise SceneFieldError("distractor", "size", f"must be 3 numbers > 0 (half sizes, "
+                                                        f"m), got {list(self.size)}")
+        _check_rgb("distractor", "rgb", self.rgb)
+
+    @property
+    def footprint_m(self) -> float:
+        """Radius of a circle around its footprint on the floor, m (a box's half diagonal)."""
+        if self.kind == "box":
+            return math.hypot(self.size[0], self.size[1])
+        return self.size[0]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -193,360 +324,203 @@ class Scene:
 
     Examples
     --------
-    >>> s = make_scene("paper-case2")
-    >>> s.pole.x, s.pole.y, s.pole.height
-    (0.574, 1.55, 2.4)
+    >>> s = Scene(name="mine", pole=Pole(x=0.3, y=1.8))
+    >>> s.floor == Floor() and s.lookalikes == () and s.distractors == ()
+    True
     >>> Scene.from_json(s.to_json()) == s
     True
+    >>> Scene.from_dict({"name": "x", "pole": {"x": 0.3, "y": 1.8, "radus": 0.1}})
+    ... # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    eventkit.errors.ConfigError: scene: pole.radus: unknown field (did you mean radius?); ...
     """
 
     name: str
-    """Scene name (``paper-case1``, ``paper-case2``, ``random``, or the user's)."""
+    """Scene name (``paper-case1``, ``paper-case2``, ``random``, ``clutter``, or the user's;
+    a scene file's stem where the file gives none). No default in Python."""
     pole: Pole
-    """The target pole."""
+    """The target pole (no default)."""
     floor: Floor = field(default_factory=Floor)
-    """Floor texture."""
+    """Floor texture (:class:`Floor`'s defaults: the low-contrast tiles)."""
     room: Room = field(default_factory=Room)
-    """Walls and sky."""
+    """Walls and sky (:class:`Room`'s defaults)."""
     lighting: Lighting = field(default_factory=Lighting)
-    """Lights."""
+    """Lights (:class:`Lighting`'s defaults)."""
     distractors: tuple[Distractor, ...] = ()
-    """Other objects."""
+    """Other objects: boxes and cylinders (ours: none)."""
+    lookalikes: tuple[Pole, ...] = ()
+    """Pole-like objects that are not the target (ours: none; clutter scenes draw 1–3). They
+    are drawn and collide like distractors, and may move as the target may."""
     seed: int | None = None
-    """Seed that made a random scene (``None`` for the paper's scenes or an unseeded one)."""
+    """Seed that made a generated scene (``None`` for the paper's scenes or an unseeded one)."""
+
+    def __post_init__(self):
+        if not self.name:
+            raise SceneFieldError("", "name", "must not be empty")
+        if self.seed is not None and not (isinstance(self.seed, int) and self.seed >= 0):
+            raise SceneFieldError("", "seed", f"must be an integer >= 0 or null, got "
+                                              f"{self.seed!r}")
+        for path, obj in (("pole", self.pole),
+                          *((f"lookalikes[{i}]", p) for i, p in enumerate(self.lookalikes)),
+                          *((f"distractors[{i}]", d) for i, d in enumerate(self.distractors))):
+            for axis, lo, hi in (("x", self.room.x_min, self.room.x_max),
+                                 ("y", self.room.y_min, self.room.y_max)):
+                v = getattr(obj, axis)
+                if not lo < v < hi:
+                    raise SceneFieldError("", f"{path}.{axis}", f"{v} is outside the room "
+                                          f"({lo} to {hi}); move it, or the walls "
+                                          f"(room.{axis}_min, room.{axis}_max)")
+
+    def poles(self) -> tuple[Pole, ...]:
+        """The target, then the look-alikes: every pole-like object."""
+        return (self.pole, *self.lookalikes)
+
+    @property
+    def moving(self) -> bool:
+        """Whether anything in the scene moves (the target or a look-alike)."""
+        return any(p.moving for p in self.poles())
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form (for the recording's ``/scene`` attributes)."""
-        return dataclasses.asdict(self)
+        """Plain-data form (for the recording's ``/scene`` attributes).
+
+        A pole's ``velocity_mps`` and the scene's ``lookalikes`` (added to the format later)
+        are left out where they keep their defaults, so a static scene without look-alikes
+        has the JSON that earlier versions wrote (and read).
+        """
+        d = dataclasses.asdict(self)
+        for pole in (d["pole"], *d["lookalikes"]):
+            if tuple(pole["velocity_mps"]) == (0.0, 0.0):
+                del pole["velocity_mps"]
+        if not d["lookalikes"]:
+            del d["lookalikes"]
+        return d
 
     def to_json(self) -> str:
         """JSON text of :meth:`to_dict`, keys sorted."""
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Scene:
-        """Inverse of :meth:`to_dict`."""
-        def tup(v):
-            return tuple(tup(x) for x in v) if isinstance(v, list | tuple) else v
+    def from_dict(cls, d: Any, *, source: str = "scene") -> Scene:
+        """Inverse of :meth:`to_dict`, strict: see the module's docstring.
 
-        def build(kind, data):
-            return kind(**{k: tup(v) for k, v in data.items()})
+        Parameters
+        ----------
+        d : dict
+            The plain data (a parsed scene file or ``/scene`` attribute).
+        source : str
+            What the data came from, for messages (a file name).
 
-        return cls(name=d["name"], pole=build(Pole, d["pole"]), floor=build(Floor, d["floor"]),
-                   room=build(Room, d["room"]), lighting=build(Lighting, d["lighting"]),
-                   distractors=tuple(build(Distractor, x) for x in d.get("distractors", ())),
-                   seed=d.get("seed"))
+        Raises
+        ------
+        ConfigError
+            ``"<source>: <field>: <what is wrong, what to do>"``, the field as a path
+            (``pole.radius``, ``distractors[1].size``; ``scene`` for the whole).
+        """
+        try:
+            return _build(cls, d, "")
+        except _Bad as e:
+            raise ConfigError(f"{source}: {e.path or 'scene'}: {e.reason}") from None
 
     @classmethod
-    def from_json(cls, text: str) -> Scene:
-        """Inverse of :meth:`to_json`."""
-        return cls.from_dict(json.loads(text))
+    def from_json(cls, text: str, *, source: str = "scene") -> Scene:
+        """Inverse of :meth:`to_json` (see :meth:`from_dict`)."""
+        return cls.from_dict(json.loads(text), source=source)
 
 
-PAPER_POLE_Y = 1.550
-"""The paper's poles' y, m (Sect. 6)."""
-PAPER_POLE_X = 0.574
-"""The paper's poles' |x|, m (case 1 at −0.574, case 2 at +0.574; Sect. 6)."""
+# --- reading plain data, field by field ------------------------------------------------------
 
 
-def make_scene(name: str, rng: np.random.Generator | int | None = None, *,
-               floor: str | Floor | None = None) -> Scene:
-    """Build a named scene.
-
-    Parameters
-    ----------
-    name : {"paper-case1", "paper-case2", "random"}
-        ``paper-case1``: the pole left at (−0.574, 1.550); ``paper-case2``: right at
-        (0.574, 1.550) (paper, Sect. 6). ``random``: drawn from ``rng`` (see Notes).
-    rng : numpy.random.Generator, int or None
-        Randomness for ``random`` (ignored by the paper's scenes). An int is a seed, stored in
-        :attr:`Scene.seed`; the same seed gives the same scene.
-    floor : str or Floor, optional
-        Override the floor (``"plain"``, ``"tiles"``, ``"checker"`` or a :class:`Floor`).
-
-    Notes
-    -----
-    ``random`` draws: the pole's axis at x ∈ [−0.8, 0.8], y ∈ [0.8, 3.0] m (in view at the
-    start), radius ∈ [0.03, 0.08] m, height ∈ [1.5, 3.0] m, dark (grey 0.05–0.25) or bright
-    (0.9–1.0) against walls of grey 0.35–0.65; the floor plain, tiles (log contrast
-    0.03–0.15, tiles 0.3–0.8 m) or checker (log contrast 0.4–1.4, 0.15–0.5 m); ambient
-    0.2–0.5, a directional light of 0.2–0.6 from a random azimuth at 40–80° elevation; 0–3
-    boxes or cylinders at least 0.5 m off the line from the start to the pole and 0.6 m from
-    both ends.
-
-    Examples
-    --------
-    >>> make_scene("random", 7) == make_scene("random", 7)
-    True
-    """
-    if name == "paper-case1":
-        scene = Scene(name=name, pole=Pole(x=-PAPER_POLE_X, y=PAPER_POLE_Y))
-    elif name == "paper-case2":
-        scene = Scene(name=name, pole=Pole(x=PAPER_POLE_X, y=PAPER_POLE_Y))
-    elif name == "random":
-        scene = _random_scene(rng)
-    else:
-        raise ConfigError(f"scene {name!r}: expected one of {', '.join(SCENE_NAMES)}")
-    if floor is not None:
-        fl = floor if isinstance(floor, Floor) else Floor.named(floor)
-        scene = dataclasses.replace(scene, floor=fl)
-    return scene
+class _Bad(Exception):
+    def __init__(self, path: str, reason: str):
+        super().__init__(path, reason)
+        self.path, self.reason = path, reason
 
 
-START_XY = (-0.021, -0.920)
-"""The DVS's start in the paper's scenes, m (Sect. 6), used to keep random objects clear."""
+def _join(path: str, name: str) -> str:
+    return f"{path}.{name}" if path else name
 
 
-def _random_scene(rng: np.random.Generator | int | None) -> Scene:
-    seed = int(rng) if isinstance(rng, int | np.integer) else None
-    g = np.random.default_rng(rng)
-    u = g.uniform
-    wall = u(0.35, 0.65)
-    if g.random() < 0.5:
-        pole_grey = u(0.05, 0.25)
-    else:
-        pole_grey = u(0.9, 1.0)
-    pole = Pole(x=u(-0.8, 0.8), y=u(0.8, 3.0), radius=u(0.03, 0.08), height=u(1.5, 3.0),
-                rgb=_rgb(pole_grey))
-    kind = str(g.choice(FLOOR_KINDS, p=[0.3, 0.5, 0.2]))
-    base = u(0.3, 0.6)
-    if kind == "plain":
-        floor = Floor(kind="plain", rgb1=_rgb(base), rgb2=_rgb(base), tile_m=0.5)
-    elif kind == "tiles":
-        floor = Floor(kind="tiles", rgb1=_rgb(base), rgb2=_rgb(base * math.exp(-u(0.03, 0.15))),
-                      tile_m=u(0.3, 0.8))
-    else:
-        hi = min(base * 1.6, 0.95)
-        floor = Floor(kind="checker", rgb1=_rgb(hi), rgb2=_rgb(hi * math.exp(-u(0.4, 1.4))),
-                      tile_m=u(0.15, 0.5))
-    az, el = u(0, 2 * math.pi), math.radians(u(40, 80))
-    light = Lighting(ambient=u(0.2, 0.5), diffuse=u(0.2, 0.6),
-                     direction=(-math.cos(el) * math.cos(az), -math.cos(el) * math.sin(az),
-                                -math.sin(el)))
-    room = Room(wall_rgb=_rgb(wall), sky_rgb=_rgb(u(0.4, 0.8)))
-    distractors = []
-    a = np.array(START_XY)
-    b = np.array([pole.x, pole.y])
-    for _ in range(int(g.integers(0, 4))):
-        for _try in range(100):
-            p = np.array([u(room.x_min + 0.4, room.x_max - 0.4), u(-0.5, room.y_max - 0.4)])
-            t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
-            off_line = np.hypot(*(p - (a + t * (b - a))))
-            if (off_line > 0.5 and np.hypot(*(p - a)) > 0.6 and np.hypot(*(p - b)) > 0.6
-                    and all(np.hypot(p[0] - d.x, p[1] - d.y) > 0.5 for d in distractors)):
-                break
-        else:
-            continue
-        grey = _rgb(u(0.1, 0.9))
-        if g.random() < 0.5:
-            size = (u(0.05, 0.3), u(0.05, 0.3), u(0.05, 0.5))
-            distractors.append(Distractor(kind="box", x=float(p[0]), y=float(p[1]), size=size,
-                                          yaw_deg=u(0, 90), rgb=grey))
-        else:
-            r = u(0.02, 0.15)
-            distractors.append(Distractor(kind="cylinder", x=float(p[0]), y=float(p[1]),
-                                          size=(r, r, u(0.1, 1.5)), rgb=grey))
-    return Scene(name="random", pole=pole, floor=floor, room=room, lighting=light,
-                 distractors=tuple(distractors), seed=seed)
+def _what(value) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"{'true' if value else 'false'} (a boolean)"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, dict):
+        return "an object {...}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return repr(value)
 
 
-# --- ground truth ------------------------------------------------------------------------
+def _number(value, path: str, integer: bool = False):
+    kind = int if integer else int | float
+    if isinstance(value, bool) or not isinstance(value, kind):
+        raise _Bad(path, f"expected {'an integer' if integer else 'a number'}, got "
+                         f"{_what(value)}")
+    if not integer and not math.isfinite(value):
+        raise _Bad(path, f"must be a finite number, got {value}")
+    return int(value) if integer else float(value)
 
 
-def quat_to_mat(quat) -> np.ndarray:
-    """Rotation matrix (3, 3) of a unit quaternion ``(w, x, y, z)``; columns = frame axes."""
-    w, x, y, z = (float(v) for v in np.asarray(quat, np.float64) / np.linalg.norm(quat))
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+def _convert(tp, value, path: str):
+    """``value`` (plain JSON data) as type ``tp`` of a scene field, or :class:`_Bad`."""
+    origin = get_origin(tp)
+    if tp is float:
+        return _number(value, path)
+    if tp is int:
+        return _number(value, path, integer=True)
+    if tp is str:
+        if not isinstance(value, str):
+            raise _Bad(path, f"expected a string, got {_what(value)}")
+        return value
+    if origin is Literal:
+        options = get_args(tp)
+        if value not in options:
+            raise _Bad(path, f"{_what(value)}: expected one of {', '.join(options)}")
+        return value
+    if origin in (Union, types.UnionType):
+        args = [a for a in get_args(tp) if a is not type(None)]
+        if value is None and len(args) < len(get_args(tp)):
+            return None
+        return _convert(args[0], value, path)
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(value, list):
+            raise _Bad(path, f"expected a list, got {_what(value)}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise _Bad(path, f"expected a list of {len(args)} numbers, got {_what(value)}")
+        return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in
+                     enumerate(zip(args, value, strict=True)))
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, path)
+    raise TypeError(f"scene field type {tp!r} is not handled")  # a programming error
 
 
-def mat_to_quat(mat) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` with ``w ≥ 0`` of a rotation matrix (3, 3)."""
-    m = np.asarray(mat, np.float64)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = 2 * math.sqrt(tr + 1)
-        q = [s / 4, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2 * math.sqrt(1 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [(m[2, 1] - m[1, 2]) / s, s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2 * math.sqrt(1 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s]
-    else:
-        s = 2 * math.sqrt(1 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
-
-
-def level_camera_quat(heading_rad: float = 0.0) -> np.ndarray:
-    """Camera quaternion (CV convention) of a level camera heading ``heading_rad``.
-
-    The heading is counter-clockwise from +y seen from above (0 = facing +y, the robot's
-    start; −π/2 = facing +x).
-
-    Examples
-    --------
-    >>> (np.round(quat_to_mat(level_camera_quat(0.0)), 6) + 0.0).tolist()  # columns: R, D, F
-    [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]
-    """
-    fx, fy = -math.sin(heading_rad), math.cos(heading_rad)
-    forward = np.array([fx, fy, 0.0])
-    right = np.array([fy, -fx, 0.0])
-    down = np.array([0.0, 0.0, -1.0])
-    return mat_to_quat(np.stack([right, down, forward], axis=1))
-
-
-@dataclass(frozen=True, kw_only=True)
-class PoleTruth:
-    """Ground truth of one pole seen from one camera pose (see :func:`pole_ground_truth`)."""
-
-    depth: float
-    """Depth of the pole's axis along the optical axis, m (the d of Eq. 3)."""
-    distance: float
-    """Horizontal distance from the optical centre to the pole's axis, m."""
-    left_px: float
-    """Column of the left silhouette edge at the reference row, px (NaN if not in front)."""
-    right_px: float
-    """Column of the right silhouette edge at the reference row, px."""
-    width_px: float
-    """``right_px − left_px``, px."""
-    offset_px: float
-    """Centre column ``(left_px + right_px) / 2``, px (what pairing two edge lines measures;
-    off axis slightly further out than the axis's projection: 0.02 px at 2 m ahead and 0.5 m
-    aside, 0.2 px at 0.5 m ahead and 0.1 m aside)."""
-    visible: bool
-    """In front of the camera, the reference row's ray meets the pole between its foot and
-    top, and at least part of it lies within the image's columns."""
-
-
-def _camera_axes(camera_quat) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    m = quat_to_mat(camera_quat)
-    return m[:, 0], m[:, 1], m[:, 2]  # right, down, forward
-
-
-def _row_plane(camera_quat, row: float, camera: Camera):
-    right, down, fwd = _camera_axes(camera_quat)
-    base = fwd + ((row - camera.cy) / camera.focal_px) * down
-    return right, base, fwd
-
-
-def pole_distance(camera_pos, pole: Pole) -> float:
-    """Horizontal distance from the optical centre to the pole's axis, m.
-
-    Examples
-    --------
-    >>> pole_distance((0.0, 0.0, 0.05), Pole(x=0.3, y=0.4))
-    0.5
-    """
-    c = np.asarray(camera_pos, np.float64)
-    return float(math.hypot(pole.x - c[0], pole.y - c[1]))
-
-
-def pole_depth(camera_pos, camera_quat, pole: Pole, *, row: float = 64.0,
-               camera: Camera | None = None) -> float:
-    """Depth of the pole's axis along the optical axis, m (the d of Eq. 3).
-
-    The point of the axis taken is where the axis crosses the plane of the image row ``row``
-    (for a level camera and row 64: the axis at the camera's height).
-
-    Examples
-    --------
-    >>> pole_depth((0, 0, 0.05), level_camera_quat(0.0), Pole(x=0.5, y=2.0))
-    2.0
-    """
-    cam = camera if camera is not None else Camera()
-    c = np.asarray(camera_pos, np.float64)
-    right, base, fwd = _row_plane(camera_quat, row, cam)
-    n = np.cross(base, right)
-    w = np.array([pole.x - c[0], pole.y - c[1]])
-    z = c[2] if abs(n[2]) < 1e-9 else c[2] - (n[0] * w[0] + n[1] * w[1]) / n[2]
-    p = np.array([pole.x, pole.y, z]) - c
-    return float(p @ fwd)
-
-
-def _cross2(a, b) -> float:
-    return float(a[0] * b[1] - a[1] * b[0])
-
-
-def pole_columns(camera_pos, camera_quat, pole: Pole, *, row: float = 64.0,
-                 camera: Camera | None = None) -> tuple[float, float]:
-    """Columns of the pole's two silhouette edges at image row ``row``, px (left, right).
-
-    An edge is where the row's ray is tangent to the cylinder (an exact pinhole projection of
-    the silhouette, not the small-angle ``f·2r/d``). NaN, NaN if the camera is inside the
-    pole or the pole is behind it.
-
-    Examples
-    --------
-    >>> # pole of radius 0.05 m 2 m straight ahead: edges at 63.5 ± f·tan(asin(0.05/2))
-    >>> l, r = pole_columns((0, 0, 0.05), level_camera_quat(0.0), Pole(x=0.0, y=2.0))
-    >>> round(l, 3), round(r, 3)
-    (60.988, 66.012)
-    """
-    cam = camera if camera is not None else Camera()
-    c = np.asarray(camera_pos, np.float64)
-    right, base, _ = _row_plane(camera_quat, row, cam)
-    w = np.array([pole.x - c[0], pole.y - c[1]])
-    r2 = pole.radius ** 2
-    if w @ w <= r2:
-        return math.nan, math.nan
-    bx, rx = base[:2], right[:2]
-    a_, b_ = _cross2(bx, w), _cross2(rx, w)
-    qa = b_ * b_ - r2 * (rx @ rx)
-    qb = 2 * (a_ * b_ - r2 * (bx @ rx))
-    qc = a_ * a_ - r2 * (bx @ bx)
-    disc = qb * qb - 4 * qa * qc
-    if disc < 0 or abs(qa) < 1e-15:
-        return math.nan, math.nan
-    sq = math.sqrt(disc)
-    roots = sorted(((-qb - sq) / (2 * qa), (-qb + sq) / (2 * qa)))
-    for a in roots:  # both tangent rays must point toward the pole, not away from it
-        h = bx + a * rx
-        if h @ w <= 0:
-            return math.nan, math.nan
-    f, cx = cam.focal_px, cam.cx
-    return float(cx + f * roots[0]), float(cx + f * roots[1])
-
-
-def pole_ground_truth(camera_pos, camera_quat, pole: Pole, *, row: float = 64.0,
-                      camera: Camera | None = None) -> PoleTruth:
-    """Depth, distance, projected width and centre column of ``pole`` from a camera pose.
-
-    Parameters
-    ----------
-    camera_pos : (3,) array_like
-        Optical centre, world, m.
-    camera_quat : (4,) array_like
-        ``(w, x, y, z)``, camera frame x right, y down, z forward (see the module's Notes).
-    pole : Pole
-    row : float
-        Reference image row, px (the paper's row 64).
-    camera : eventkit.camera.Camera, optional
-        Intrinsics (default DVS128, 65°).
-
-    Examples
-    --------
-    >>> gt = pole_ground_truth((0, 0, 0.05), level_camera_quat(0.0), Pole(x=0.5, y=2.0))
-    >>> round(gt.depth, 6), round(gt.offset_px, 2), round(gt.width_px, 2), gt.visible
-    (2.0, 88.63, 5.18, True)
-    """
-    cam = camera if camera is not None else Camera()
-    c = np.asarray(camera_pos, np.float64)
-    depth = pole_depth(c, camera_quat, pole, row=row, camera=cam)
-    left, right = pole_columns(c, camera_quat, pole, row=row, camera=cam)
-    width = right - left
-    offset = (left + right) / 2
-    right_ax, base, _ = _row_plane(camera_quat, row, cam)
-    n = np.cross(base, right_ax)
-    w = np.array([pole.x - c[0], pole.y - c[1]])
-    z = c[2] if abs(n[2]) < 1e-9 else c[2] - (n[0] * w[0] + n[1] * w[1]) / n[2]
-    visible = bool(np.isfinite(width) and depth > pole.radius and 0 <= z <= pole.height
-                   and right > 0 and left < cam.width)
-    return PoleTruth(depth=depth, distance=pole_distance(c, pole), left_px=left,
-                     right_px=right, width_px=width, offset_px=offset, visible=visible)
+def _build(cls, data, path: str):
+    """An instance of the scene dataclass ``cls`` from plain data at ``path``."""
+    if not isinstance(data, dict):
+        raise _Bad(path, f"expected an object {{...}} of fields, got {_what(data)}")
+    fields = [f for f in dataclasses.fields(cls) if f.init]
+    names = [f.name for f in fields]
+    for key in data:
+        if key not in names:
+            close = difflib.get_close_matches(str(key), names, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise _Bad(_join(path, str(key)), f"unknown field{hint}; the fields here are "
+                                              f"{', '.join(names)} ({DOCS})")
+    hints = get_type_hints(cls)
+    kwargs = {}
+    for f in fields:
+        if f.name in data:
+            kwargs[f.name] = _convert(hints[f.name], data[f.name], _join(path, f.name))
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise _Bad(_join(path, f.name), f"missing: it has no default, add it ({DOCS})")
+    try:
+        return cls(**kwargs)
+    except SceneFieldError as e:
+        raise _Bad(_join(path, e.field), e.reason) from None

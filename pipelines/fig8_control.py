@@ -2,8 +2,9 @@
 
 The control signal (−1 left, 0 straight, +1 right) over time, online and replayed
 (:func:`command_steps`), and the head module's trajectory in the floor plane with the snake
-at the start and end and the target pole (:func:`read_control`; the pole from the
-recording's ``/scene``, parsed by :class:`eventkit.scene.Scene`).
+at the start and end, the target pole and any look-alike poles (:func:`read_control`; the
+poles from the recording's ``/scene``, parsed by :class:`eventkit.scene.Scene`, drawn where
+they are at the end of the recording, with their paths if they move).
 """
 
 from __future__ import annotations
@@ -76,9 +77,14 @@ class ControlTrack:
     body_end_xy: np.ndarray
     """(16, 2) float32: the modules' x, y at the last ground-truth sample (or empty)."""
     pole_xy: tuple[float, float] | None
-    """The target pole's axis, m (from the ``/scene`` JSON)."""
+    """The target pole's axis at the end (``t_end_us``), m (from the ``/scene`` JSON; a
+    moving pole placed with :meth:`eventkit.scene.Pole.at`)."""
     pole_radius_m: float | None
     """Its radius, m."""
+    pole_start_xy: tuple[float, float] | None = None
+    """The target's axis at t = 0, m (differs from :attr:`pole_xy` if the pole moves)."""
+    lookalikes: tuple[tuple[tuple[float, float], tuple[float, float], float], ...] = ()
+    """The scene's look-alike poles: ``((x, y) at t = 0, (x, y) at the end, radius)``, m."""
     outcome: str
     """The recorder's outcome line parts (``reached`` ...), or ``""``."""
 
@@ -109,26 +115,33 @@ def read_control(rec_h5, replay_h5=None) -> ControlTrack:
         b0, b1 = body[0, :, :2], body[min(len(body), max(len(gt_t), 1)) - 1, :, :2]
     else:
         b0 = b1 = np.empty((0, 2), np.float32)
-    pole_xy = radius = None
-    scene = rec_h5["scene"].attrs.get("scene") if "scene" in rec_h5 else None
-    if scene is not None:
-        try:
-            pole = Scene.from_json(scene if isinstance(scene, str) else scene.decode()).pole
-            pole_xy, radius = (float(pole.x), float(pole.y)), float(pole.radius)
-        except (ValueError, KeyError, TypeError) as e:
-            warnings.warn(f"/scene: cannot read the pole's position ({e}); Figure 8 shows no "
-                          "pole", FigureSkippedWarning, stacklevel=3)
     rc = read_dataset(rec_h5, "robot/command")
     initial = int(rc[0]) if rc is not None and len(rc) else 0
     ends = [int(a[-1]) for a in (gt_t, read_dataset(rec_h5, "robot/t"), on_t, re_t)
             if a is not None and len(a)]
+    t_end_s = (max(ends) if ends else 0) * 1e-6
+    pole_xy = start_xy = radius = None
+    lookalikes = ()
+    scene = rec_h5["scene"].attrs.get("scene") if "scene" in rec_h5 else None
+    if scene is not None:
+        try:
+            parsed = Scene.from_json(scene if isinstance(scene, str) else scene.decode())
+            pole, end = parsed.pole, parsed.pole.at(t_end_s)
+            start_xy, pole_xy = (float(pole.x), float(pole.y)), (float(end.x), float(end.y))
+            radius = float(pole.radius)
+            lookalikes = tuple(((float(p.x), float(p.y)),
+                                (float(p.at(t_end_s).x), float(p.at(t_end_s).y)),
+                                float(p.radius)) for p in parsed.lookalikes)
+        except (ValueError, KeyError, TypeError) as e:
+            warnings.warn(f"/scene: cannot read the pole's position ({e}); Figure 8 shows no "
+                          "pole", FigureSkippedWarning, stacklevel=3)
     outcome = rec_h5.attrs.get("outcome", "")
     return ControlTrack(
         online_t_us=on_t.astype(np.int64), online_command=on_c.astype(np.int8),
         replay_t_us=re_t.astype(np.int64), replay_command=re_c.astype(np.int8),
         initial_command=initial, t_end_us=max(ends) if ends else 0, traj_t_us=gt_t,
         traj_xy=xy, body_start_xy=b0, body_end_xy=b1, pole_xy=pole_xy, pole_radius_m=radius,
-        outcome=str(outcome))
+        pole_start_xy=start_xy, lookalikes=lookalikes, outcome=str(outcome))
 
 
 def _command_summary(t_s: np.ndarray, c: np.ndarray) -> str:
@@ -195,9 +208,22 @@ def plot_control(track: ControlTrack) -> Figure:
                 label=f"end, {track.traj_t_us[-1] * 1e-6:.1f} s "
                       f"({xy[-1, 0]:.2f}, {xy[-1, 1]:.2f}) m")
         title = "Trajectory of the head module"
+        for i, (a, b, r) in enumerate(track.lookalikes):
+            if a != b:
+                ax.plot([a[0], b[0]], [a[1], b[1]], ":", color="0.5", lw=1)
+            ax.add_patch(Circle(b, r, color="0.55", zorder=3))
+            if i == 0:
+                ax.plot([], [], "o", color="0.55", label="look-alike poles (at the end)")
         if track.pole_xy is not None:
             px, py = track.pole_xy
-            ax.add_patch(Circle((px, py), track.pole_radius_m or 0.05, color="k", zorder=3))
+            r = track.pole_radius_m or 0.05
+            start = track.pole_start_xy
+            if start is not None and start != track.pole_xy:  # a moving pole: its path
+                ax.plot([start[0], px], [start[1], py], "--", color="k", lw=1)
+                ax.add_patch(Circle(start, r, fill=False, color="k", zorder=3))
+                ax.plot([], [], "--", color="k",
+                        label=f"pole's path from ({start[0]:.3f}, {start[1]:.3f}) m")
+            ax.add_patch(Circle((px, py), r, color="k", zorder=3))
             dist = float(np.hypot(xy[-1, 0] - px, xy[-1, 1] - py))
             ax.plot([], [], "o", color="k", label=f"pole ({px:.3f}, {py:.3f}) m")
             title += f"\n{track.outcome or 'end'}: {dist:.2f} m from the pole's axis"

@@ -39,6 +39,7 @@ import rerun.blueprint as rrb
 
 from eventkit.errors import EventkitError, OutputExistsError
 from eventkit.h5out import written_atomically
+from eventkit.scene import Pole, Scene
 from eventkit.snn import HoughSNN
 from pipelines.rrd_images import (
     OFF_RGB,
@@ -107,7 +108,9 @@ class Entities:
     body: str = "world/body"
     """LineStrips3D + Points3D: head and the 15 modules at the slot's end."""
     pole: str = "world/pole"
-    """Cylinders3D (static): the target pole."""
+    """Cylinders3D: the target pole (static; a moving pole's centre on the timeline)."""
+    lookalikes: str = "world/lookalikes"
+    """Cylinders3D, one child per look-alike pole (as :attr:`pole`)."""
     distractors: str = "world/distractors"
     """Boxes3D / Cylinders3D (static): the scene's other objects."""
 
@@ -125,6 +128,7 @@ since its first event), as a rerun duration."""
 
 _LINE_RGBA = {1: (140, 255, 140, 150), -1: (255, 140, 140, 150)}
 _POLE_RGB = (255, 215, 0)
+_LOOKALIKE_RGB = (150, 150, 150)
 _DETECTED_RGB = (255, 150, 0)
 _TRUTH_RGB = (200, 200, 200)
 _ROBUST_RGB = (0, 190, 255)
@@ -223,12 +227,13 @@ def log_static(rec: rr.RecordingStream, world: WorldTables, series: set[str]) ->
         return
     rec.log(ENTITY.world, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     scene = world.scene or {}
-    pole = scene.get("pole")
-    if isinstance(pole, dict) and {"x", "y"} <= pole.keys():
-        h, r = float(pole.get("height", 2.4)), float(pole.get("radius", 0.05))
-        rec.log(ENTITY.pole, rr.Cylinders3D(lengths=[h], radii=[r],
-                                            centers=[[pole["x"], pole["y"], h / 2]],
-                                            colors=[_POLE_RGB], labels=["pole"]), static=True)
+    truth = world.truth or {}
+    pole, lookalikes = _scene_poles(scene)
+    if pole is not None:
+        _log_pole(rec, ENTITY.pole, pole, "pole", _POLE_RGB, truth.get("t"))
+    for i, p in enumerate(lookalikes):
+        _log_pole(rec, f"{ENTITY.lookalikes}/{i}", p, f"look-alike {i}", _LOOKALIKE_RGB,
+                  truth.get("t"))
     boxes = [d for d in scene.get("distractors", ()) if d.get("kind") == "box"]
     cylinders = [d for d in scene.get("distractors", ()) if d.get("kind") == "cylinder"]
     if boxes:
@@ -247,11 +252,48 @@ def log_static(rec: rr.RecordingStream, world: WorldTables, series: set[str]) ->
             centers=[[d["x"], d["y"], d["size"][2]] for d in cylinders],
             colors=[[int(255 * c) for c in d.get("rgb", (0.5, 0.5, 0.5))] for d in cylinders]),
             static=True)
-    truth = world.truth or {}
     if "camera_pos" in truth and len(truth["camera_pos"]):
         rec.log(ENTITY.head_trajectory, rr.LineStrips3D([truth["camera_pos"]],
                                                         colors=[_HEAD_RGB], radii=[0.004]),
                 static=True)
+
+
+def _scene_poles(scene: dict) -> tuple[Pole | None, tuple[Pole, ...]]:
+    """The target and look-alike poles of a ``/scene`` dict (None, () if it has none)."""
+    try:
+        parsed = Scene.from_dict(scene)
+    except (ValueError, TypeError):  # no scene, or one this version cannot read
+        pole = scene.get("pole")
+        try:
+            return Pole(x=float(pole["x"]), y=float(pole["y"]),
+                        height=float(pole.get("height", 2.4)),
+                        radius=float(pole.get("radius", 0.05))), ()
+        except (ValueError, TypeError, KeyError, AttributeError):
+            return None, ()
+    return parsed.pole, parsed.lookalikes
+
+
+MAX_POLE_ROWS = 2000
+"""A moving pole's centre is logged at most this many times (ground-truth times, thinned)."""
+
+
+def _log_pole(rec: rr.RecordingStream, entity: str, pole: Pole, label: str, rgb,
+              truth_t: np.ndarray | None) -> None:
+    """A pole as a cylinder: static where it stands still, else its centre on the timeline
+    at the ground truth's times (:meth:`eventkit.scene.Pole.at`)."""
+    h, r = float(pole.height), float(pole.radius)
+    if not pole.moving or truth_t is None or not len(truth_t):
+        rec.log(entity, rr.Cylinders3D(lengths=[h], radii=[r],
+                                       centers=[[pole.x, pole.y, h / 2]], colors=[rgb],
+                                       labels=[label]), static=True)
+        return
+    rec.log(entity, rr.Cylinders3D.from_fields(lengths=[h], radii=[r], colors=[rgb],
+                                               labels=[label]), static=True)
+    t_s = np.asarray(truth_t, np.float64)[::max(1, -(-len(truth_t) // MAX_POLE_ROWS))] / 1e6
+    vx, vy = pole.velocity_mps
+    centers = np.stack([pole.x + vx * t_s, pole.y + vy * t_s, np.full_like(t_s, h / 2)], 1)
+    rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t_s)],
+                     columns=rr.Cylinders3D.columns(centers=centers))
 
 
 def log_series(rec: rr.RecordingStream, series: dict[str, tuple[np.ndarray, np.ndarray]]):

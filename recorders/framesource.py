@@ -136,8 +136,9 @@ class WorkerFrames:
     OpenGL context), on a stream of states.
 
     The loop publishes the states of the ticks it steps, a batch per stepping
-    (:meth:`publish`: the joint configuration each tick's kinematics are computed at,
-    :attr:`SnakeSim.kinematics_qpos`); the worker renders the ticks its frame clock picks as
+    (:meth:`publish`: the joint configuration each tick's kinematics are computed at and,
+    where the scene has moving poles, their mocap positions: :attr:`SnakeSim.kinematics_state`);
+    the worker renders the ticks its frame clock picks as
     soon as their states are there, computing the kinematics itself (``mj_kinematics``,
     ``mj_comPos``, ``mj_camlight``: what ``mj_step`` computed, the same numbers), and replies
     with each frame's events (:meth:`replies`). :meth:`rewind` starts a new epoch from frame
@@ -198,8 +199,8 @@ class WorkerFrames:
                               f"{self._proc.exitcode})") from e
 
     def publish(self, epoch: int, t_us: list[int], qpos: list[np.ndarray]) -> None:
-        """The states of ticks ``t_us`` (their kinematics' joint configurations), in one
-        message."""
+        """The states of ticks ``t_us`` (their :attr:`SnakeSim.kinematics_state`: joint
+        configuration, then any mocap positions), in one message."""
         if not t_us:
             return
         self._conn.send_bytes(_MSG.pack(_STATE, epoch, len(t_us))
@@ -296,7 +297,10 @@ def _worker_main(conn, model_bytes: bytes, kind: str, dvs_args: dict,
                 if t >= target:
                     states[t] = q
             while target in states:
-                data.qpos[:] = states.pop(target)
+                state = states.pop(target)
+                data.qpos[:] = state[:model.nq]
+                if model.nmocap:  # moving poles: where the physics step put them
+                    data.mocap_pos[:] = state[model.nq:].reshape(model.nmocap, 3)
                 mujoco.mj_kinematics(model, data)
                 mujoco.mj_comPos(model, data)
                 mujoco.mj_camlight(model, data)

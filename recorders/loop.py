@@ -44,7 +44,7 @@ from recorders.record_config import (  # noqa: F401  (re-exported: recorders.loo
     resolve_configs,
 )
 from recorders.render import make_renderer
-from recorders.scenes import make_scene
+from recorders.scenes import load_scene
 
 OUTCOMES = ("reached", "timeout", "failed")
 
@@ -147,7 +147,7 @@ class ClosedLoop:
                  workers: int | None = None):
         rc: RecordConfig = configs["record"]
         self.configs, self.writer, self.rc = configs, writer, rc
-        self.scene = make_scene(rc.scene, rng=rc.seed)
+        self.scene = load_scene(rc.scene, seed=rc.seed)
         self.sim = SnakeSim(self.scene, configs["sim"], rng=rc.seed)
         clock = dict(tick_us=self.sim.config.tick_us, max_frame_us=rc.max_frame_us,
                      max_log_change=rc.max_log_change, change_percentile=rc.change_percentile)
@@ -252,7 +252,7 @@ class ClosedLoop:
         self._ready: deque = deque()  # replies of this epoch, not perceived yet
         pool: list = []
         base = sim.snapshot()  # the state after the last frame tick logged
-        frames.publish(self._epoch, [sim.t_us], [sim.kinematics_qpos])
+        frames.publish(self._epoch, [sim.t_us], [sim.kinematics_state])
         self._step_ahead(pool, min(reach, end_us))
         index = 0
         while True:
@@ -322,7 +322,7 @@ class ClosedLoop:
                 break
             ahead.append(_Ahead(sim.t_us, rec, sim.snapshot_into(pool.pop() if pool else None)))
             ticks.append(sim.t_us)
-            qpos.append(sim.kinematics_qpos)
+            qpos.append(sim.kinematics_state)
         self.frames.publish(self._epoch, ticks, qpos)
 
     def _commit(self, rec: _TickRecord) -> None:
@@ -435,6 +435,9 @@ class ClosedLoop:
         self.timers.io += time.perf_counter() - start
 
     def _outcome(self, tick) -> tuple[str, str] | None:
+        """``reached`` once the camera came within ``reach_distance_m`` of the target's axis
+        where the target was at that moment (the ground truth's distance, which follows a
+        moving pole), ``failed`` if the simulation diverged or the head left the floor."""
         if self.last_distance <= self.rc.reach_distance_m:  # False while NaN
             return "reached", ""
         pos = tick.camera_pos

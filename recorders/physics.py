@@ -43,6 +43,7 @@ from recorders.scenes import (  # noqa: F401  (make_scene: for the doctest)
     make_scene,
     mat_to_quat,
     pole_ground_truth,
+    pole_names,
 )
 from recorders.snake import (  # mujoco: imported with MUJOCO_GL=egl by default
     BODY_NAMES,
@@ -286,8 +287,8 @@ class SimSnapshot:
     """The head stabiliser's state (an immutable value)."""
     state: object
     """The :class:`SimState`."""
-    kinematics_qpos: object = None
-    """:attr:`SnakeSim.kinematics_qpos` (an array never written to, kept by reference)."""
+    kinematics: object = None
+    """:attr:`SnakeSim.kinematics_state` (an array never written to, kept by reference)."""
 
 
 @dataclass
@@ -335,8 +336,28 @@ class SnakeSim:
                                              self.config.gyro_turn_lead_deg))
         self._rng_arg = rng
         self.rng = np.random.default_rng(rng)
+        self._movers = self._find_movers()
+        self._step_us = int(round(self.config.snake.timestep * 1e6))
         self.state = SimState()
         self.reset()
+
+    def _find_movers(self) -> list[tuple[int, object]]:
+        """``(mocap id, pole)`` of the scene's moving poles (:mod:`recorders.scenes`)."""
+        if self.scene is None:
+            return []
+        out = []
+        for name, pole in zip(pole_names(self.scene), self.scene.poles(), strict=True):
+            if pole.moving:
+                body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+                out.append((int(self.model.body_mocapid[body]), pole))
+        return out
+
+    def _place_movers(self, t_us: int) -> None:
+        """Put every moving pole where it is at ``t_us`` (its mocap position)."""
+        mocap = self.physics.data.mocap_pos
+        for mid, pole in self._movers:
+            p = pole.at(t_us * 1e-6)
+            mocap[mid, 0], mocap[mid, 1] = p.x, p.y
 
     def reset(self) -> SimState:
         """Back to the start: robot straight at the paper's pose, CPG and stabiliser reset.
@@ -354,8 +375,16 @@ class SnakeSim:
         self.physics.set_targets(self.cpg.targets())
         self.stabiliser.reset(self.physics.head_yaw)
         self.state = SimState()
-        self._kinematics_qpos = self.physics.data.qpos.copy()
+        self._kinematics = self._kinematics_now()
         return self.state
+
+    def _kinematics_now(self) -> np.ndarray:
+        """The state position-dependent quantities are computed at, as it is now: ``qpos``,
+        and the mocap positions after it where the scene has moving poles."""
+        data = self.physics.data
+        if not self._movers:
+            return data.qpos.copy()
+        return np.concatenate([data.qpos, data.mocap_pos.ravel()])
 
     def step(self, command: int = 0) -> Tick:
         """Advance one control tick under a turn command (−1 left, 0 straight, +1 right)."""
@@ -365,10 +394,18 @@ class SnakeSim:
         targets = self.stabiliser.apply(targets, ph.joint_pos, ph.head_yaw, cfg.control_dt,
                                         offsets=self.cpg.state.offset, command=int(command))
         ph.set_targets(targets)
-        if cfg.n_substeps > 1:
-            ph.step(cfg.n_substeps - 1)
-        self._kinematics_qpos = ph.data.qpos.copy()
-        ph.step(1)
+        if self._movers:  # each physics step sees the poles where they are at its end
+            t0 = self.t_us
+            for k in range(1, cfg.n_substeps + 1):
+                self._place_movers(t0 + k * self._step_us)
+                if k == cfg.n_substeps:
+                    self._kinematics = self._kinematics_now()
+                ph.step(1)
+        else:
+            if cfg.n_substeps > 1:
+                ph.step(cfg.n_substeps - 1)
+            self._kinematics = ph.data.qpos.copy()
+            ph.step(1)
         self.state = SimState(tick=self.state.tick + 1, command=int(command))
         return Tick(t_us=self.t_us, command=int(command), joint_target=targets,
                     joint_pos=ph.joint_pos, camera_pos=ph.camera_pos,
@@ -380,7 +417,15 @@ class SnakeSim:
         camera and light poses) are computed at now: the one before the last physics step
         (``mj_step`` computes them, then integrates). ``mj_kinematics`` and ``mj_camlight``
         at it give a renderer the same state (a copy)."""
-        return self._kinematics_qpos.copy()
+        return self._kinematics[:self.model.nq].copy()
+
+    @property
+    def kinematics_state(self) -> np.ndarray:
+        """(nq + 3·nmocap,) :attr:`kinematics_qpos`, then, where the scene has moving poles,
+        the mocap positions (nmocap, 3) that step used, flattened: everything a renderer
+        needs to draw the state (``data.qpos``, ``data.mocap_pos``, then ``mj_kinematics``;
+        a copy). Without moving poles it is :attr:`kinematics_qpos`."""
+        return self._kinematics.copy()
 
     def snapshot(self) -> SimSnapshot:
         """The whole simulation state now, to :meth:`restore` later (the MuJoCo data copied
@@ -390,13 +435,13 @@ class SnakeSim:
         data = mujoco.MjData(self.model)
         mujoco.mj_copyData(data, self.model, self.physics.data)
         return SimSnapshot(data=data, cpg=self.cpg.state, stabiliser=self.stabiliser.state,
-                           state=self.state, kinematics_qpos=self._kinematics_qpos)
+                           state=self.state, kinematics=self._kinematics)
 
     def restore(self, snap: SimSnapshot, *, keep: bool = True) -> None:
         """Return to a :meth:`snapshot` (which stays usable unless ``keep=False``)."""
         mujoco.mj_copyData(self.physics.data, self.model, snap.data)
         self.cpg.state, self.stabiliser.state, self.state = snap.cpg, snap.stabiliser, snap.state
-        self._kinematics_qpos = snap.kinematics_qpos
+        self._kinematics = snap.kinematics
         if not keep:
             snap.data = None
 
@@ -407,7 +452,7 @@ class SnakeSim:
         mujoco.mj_copyData(snap.data, self.model, self.physics.data)
         snap.cpg, snap.stabiliser, snap.state = (self.cpg.state, self.stabiliser.state,
                                                  self.state)
-        snap.kinematics_qpos = self._kinematics_qpos
+        snap.kinematics = self._kinematics
         return snap
 
     def run(self, duration_s: float, command: int = 0, *, every: int = 1) -> dict[str, np.ndarray]:
@@ -471,7 +516,8 @@ class SnakeSim:
 
     @property
     def ground_truth(self) -> PoleTruth:
-        """The target pole seen from the current camera pose.
+        """The target pole seen from the current camera pose, where the pole is now
+        (:meth:`eventkit.scene.Pole.at` at :attr:`t_us`, where the last physics step put it).
 
         Raises
         ------
@@ -480,4 +526,5 @@ class SnakeSim:
         """
         if self.scene is None:
             raise ConfigError("sim.ground_truth: no scene, so no pole; pass a Scene")
-        return pole_ground_truth(self.camera_pos, self.camera_quat, self.scene.pole)
+        return pole_ground_truth(self.camera_pos, self.camera_quat,
+                                 self.scene.pole.at(self.t_us * 1e-6))

@@ -16,7 +16,7 @@ from eventkit.errors import ConfigError
 from eventkit.perception import default_configs
 from recorders.dvs import DVSConfig
 from recorders.physics import SimConfig
-from recorders.scenes import SCENE_NAMES
+from recorders.scenes import load_scene
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -24,9 +24,11 @@ class RecordConfig:
     """What ``eventkit record`` records."""
 
     scene: str = "paper-case2"
-    """Scene name (``paper-case1``, ``paper-case2``, ``random``)."""
+    """The scene, as given to ``--scene``: a built-in name (``paper-case1``, ``paper-case2``,
+    ``random``, ``clutter``), a scene file ``.json`` or a recording ``.h5`` whose stored scene
+    is reused (:func:`eventkit.scenefile.load_scene`; ours: the paper's case 2)."""
     seed: int = 0
-    """Seed of the scene (``random``), the DVS noise and the simulation."""
+    """Seed of the scene (``random``, ``clutter``), the DVS noise and the simulation (ours)."""
     duration_s: float = 120.0
     """Time limit, simulated s."""
     dvs: str = "clean"
@@ -53,8 +55,9 @@ class RecordConfig:
     """Events are written to the file in blocks of this much simulated time, µs."""
 
     def __post_init__(self) -> None:
-        if self.scene not in SCENE_NAMES:
-            raise ConfigError(f"--scene {self.scene}: choose one of {', '.join(SCENE_NAMES)}")
+        if not isinstance(self.scene, str) or not self.scene:
+            raise ConfigError(f"--scene {self.scene!r}: give a scene name, a scene file .json "
+                              "or a recording .h5")
         if self.dvs not in ("clean", "realistic"):
             raise ConfigError(f"--dvs {self.dvs}: choose clean or realistic")
         if not 0 < self.duration_s < math.inf:
@@ -69,6 +72,7 @@ class RecordConfig:
         if self.change_percentile > 100:
             raise ConfigError(f"record.change_percentile={self.change_percentile}: must be "
                               "at most 100")
+        load_scene(self.scene, seed=self.seed)  # last: a file is read (before any output)
 
 
 def resolve_configs(config: RecordConfig, sets=()) -> dict[str, Any]:

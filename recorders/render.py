@@ -60,12 +60,15 @@ class Renderer:
 
     - **Culling.** The geoms and sites of moving bodies (the snake) are drawn only when one
       of their bounding spheres may reach into the camera's view frustum: a geom outside the
-      frustum makes no fragment, and the head camera does not see the body behind it.
+      frustum makes no fragment, and the head camera does not see the body behind it. A
+      moving pole (a mocap body, :mod:`recorders.scenes`) is drawn always, as the static
+      geoms are.
     - **The sky.** A skybox of one colour (the scenes' flat sky) is not drawn as MuJoCo's
       textured cylinder over the whole image; its colour is painted where no geom was drawn.
       Used where that is exact: no transparent geom or site, no plane seen from behind, no
-      infinite plane (haze), no geom as far as the skybox, no multisampling, and a sky that
-      renders as one colour (measured once, by rendering the sky alone).
+      infinite plane (haze), no geom as far as the skybox (a moving pole's distance is
+      checked every frame), no multisampling, and a sky that renders as one colour (measured
+      once, by rendering the sky alone).
 
     Parameters
     ----------
@@ -98,8 +101,14 @@ class Renderer:
         self._vis = vis = copy.copy(model)
         vis.vis.global_.offwidth, vis.vis.global_.offheight = width, height
         self._opt = mujoco.MjvOption()
+        # a mocap body's geoms (a moving pole) are drawn as the world's are, always: culled
+        # with the snake's, they would make the renderer draw the snake whenever the pole is
+        # in view (right, but slower)
+        on_mocap = model.body_mocapid[vis.geom_bodyid] >= 0
+        self._mocap_geoms = np.flatnonzero(on_mocap)
         self._moving_geoms, self._geom_r = _glview.regroup(
-            vis.geom_group, vis.geom_bodyid, self._opt.geomgroup, model.geom_rbound)
+            vis.geom_group, np.where(on_mocap, 0, vis.geom_bodyid), self._opt.geomgroup,
+            model.geom_rbound)
         self._moving_sites, self._site_r = _glview.regroup(
             vis.site_group, vis.site_bodyid, self._opt.sitegroup,
             np.abs(model.site_size).sum(axis=1))
@@ -145,6 +154,11 @@ class Renderer:
         pos = data.cam_xpos[self._cam]
         if float(np.linalg.norm(pos)) > self._sky_clear_m:
             return False  # a geom might lie as far as the skybox, which would cover it
+        if len(self._mocap_geoms):  # moving poles: still within the reach assumed below?
+            g = self._mocap_geoms
+            far = np.linalg.norm(data.geom_xpos[g], axis=1) + self.model.geom_rbound[g]
+            if float(far.max()) > self._sky_reach_m:
+                return False
         for g in self._planes:  # a plane seen from behind is drawn transparent, after the sky
             normal = data.geom_xmat[g].reshape(3, 3)[:, 2]
             if float((pos - data.geom_xpos[g]) @ normal) < 1e-6:  # MuJoCo tests in float32
@@ -178,6 +192,7 @@ class Renderer:
         static = drawn & (m.geom_bodyid == 0) & (m.geom_type != mujoco.mjtGeom.mjGEOM_PLANE)
         reach = np.linalg.norm(m.geom_pos[static], axis=1) + m.geom_rbound[static]
         reach = max(float(reach.max(initial=0.0)), 2.0 * float(m.stat.extent))
+        self._sky_reach_m = reach  # a moving pole beyond it is checked frame by frame
         self._sky_clear_m = 0.6 * far - reach
         if self._sky_clear_m <= 0:
             return None

@@ -1,31 +1,24 @@
 """The scene as MuJoCo sees it: the MJCF of a :class:`~eventkit.scene.Scene`.
 
-The scene model itself (:class:`Scene` and its parts, :func:`make_scene`, the pole's
-ground truth and the quaternion helpers) is :mod:`eventkit.scene`, which imports no MuJoCo;
-its names are re-exported here for the simulator's modules. :func:`scene_mjcf` turns a
-scene into the MJCF pieces that :func:`recorders.snake.snake_mjcf` embeds.
+The scene model itself (:class:`Scene` and its parts: :mod:`eventkit.scene`;
+:func:`make_scene`: :mod:`eventkit.scenegen`; :func:`load_scene`: :mod:`eventkit.scenefile`;
+the pole's ground truth and the quaternion helpers: :mod:`eventkit.groundtruth`) imports no
+MuJoCo; its names are re-exported here for the simulator's modules. :func:`scene_mjcf` turns
+a scene into the MJCF pieces that :func:`recorders.snake.snake_mjcf` embeds.
+
+A pole that moves (the target or a look-alike, :attr:`Pole.velocity_mps`) is a mocap body
+of the same name holding its geom: :class:`recorders.physics.SnakeSim` sets its position
+every physics step, and the renderers draw it where the step left it. Static poles stay
+geoms of the world body, so a static scene's model is what it always was.
 """
 
 from __future__ import annotations
 
 import math
 
-from eventkit.scene import (  # noqa: F401  (re-exported: the simulator imports them from here)
-    FLOOR_KINDS,
-    PAPER_POLE_X,
-    PAPER_POLE_Y,
-    RGB,
-    SCENE_NAMES,
-    START_XY,
-    Distractor,
-    Floor,
-    Lighting,
-    Pole,
+from eventkit.groundtruth import (  # noqa: F401  (re-exported, as below)
     PoleTruth,
-    Room,
-    Scene,
     level_camera_quat,
-    make_scene,
     mat_to_quat,
     pole_columns,
     pole_depth,
@@ -33,6 +26,33 @@ from eventkit.scene import (  # noqa: F401  (re-exported: the simulator imports 
     pole_ground_truth,
     quat_to_mat,
 )
+from eventkit.scene import (  # noqa: F401  (re-exported: the simulator imports them from here)
+    FLOOR_KINDS,
+    RGB,
+    START_XY,
+    Distractor,
+    Floor,
+    Lighting,
+    Pole,
+    Room,
+    Scene,
+)
+from eventkit.scenefile import load_scene  # noqa: F401  (re-exported)
+from eventkit.scenegen import (  # noqa: F401  (re-exported)
+    PAPER_POLE_X,
+    PAPER_POLE_Y,
+    SCENE_NAMES,
+    make_scene,
+)
+
+LOOKALIKE_PREFIX = "lookalike"
+"""Look-alike ``i``'s geom (and, if it moves, body) is named ``lookalike{i}``."""
+
+
+def pole_names(scene: Scene) -> list[str]:
+    """MJCF names of :meth:`Scene.poles`: ``pole``, then ``lookalike0``, ``lookalike1``, …"""
+    return ["pole"] + [f"{LOOKALIKE_PREFIX}{i}" for i in range(len(scene.lookalikes))]
+
 
 # --- MJCF --------------------------------------------------------------------------------
 
@@ -50,9 +70,10 @@ def scene_mjcf(scene: Scene) -> tuple[str, str, str]:
     """The MJCF pieces of a scene: ``(asset, worldbody, visual)`` element contents.
 
     The floor is a plane at z = 0 centred on the world origin (so the texture's tiles are
-    aligned with the world axes and have a corner at the origin); walls and objects are
-    static geoms the snake collides with; all materials are matte (no specular highlight,
-    which would change with the view and fire events).
+    aligned with the world axes and have a corner at the origin); walls, distractors and
+    poles that stand still are static geoms the snake collides with, a moving pole is a mocap
+    body (module docstring) it collides with as well; all materials are matte (no specular
+    highlight, which would change with the view and fire events).
     """
     fl, room, li = scene.floor, scene.room, scene.lighting
     assets = (f'    <texture name="sky" type="skybox" builtin="flat" rgb1="{_v(*room.sky_rgb)}" '
@@ -70,6 +91,8 @@ def scene_mjcf(scene: Scene) -> tuple[str, str, str]:
     assets += _mat("pole", scene.pole.rgb)
     for i, d in enumerate(scene.distractors):
         assets += _mat(f"distractor{i}", d.rgb)
+    for name, p in zip(pole_names(scene)[1:], scene.lookalikes, strict=True):
+        assets += _mat(name, p.rgb)
 
     half_x = max(abs(room.x_min), abs(room.x_max)) + 1.0
     half_y = max(abs(room.y_min), abs(room.y_max)) + 1.0
@@ -90,10 +113,8 @@ def scene_mjcf(scene: Scene) -> tuple[str, str, str]:
     for name, (x, y, sx, sy) in walls.items():
         world += (f'    <geom name="{name}" type="box" pos="{_v(x, y, hz)}" '
                   f'size="{_v(sx, sy, hz)}" material="wall" contype="0" conaffinity="1"/>\n')
-    p = scene.pole
-    world += (f'    <geom name="pole" type="cylinder" pos="{_v(*p.centre)}" '
-              f'size="{_v(p.radius, p.height / 2)}" material="pole" contype="0" '
-              'conaffinity="1"/>\n')
+    poles = list(zip(pole_names(scene), scene.poles(), strict=True))
+    world += _pole_xml(*poles[0])
     for i, d in enumerate(scene.distractors):
         if d.kind == "box":
             world += (f'    <geom name="distractor{i}" type="box" pos="{_v(d.x, d.y, d.size[2])}" '
@@ -103,6 +124,19 @@ def scene_mjcf(scene: Scene) -> tuple[str, str, str]:
             world += (f'    <geom name="distractor{i}" type="cylinder" '
                       f'pos="{_v(d.x, d.y, d.size[2])}" size="{_v(d.size[0], d.size[2])}" '
                       f'material="distractor{i}" contype="0" conaffinity="1"/>\n')
+    for name, p in poles[1:]:
+        world += _pole_xml(name, p)
     visual = (f'    <headlight ambient="{_v(li.ambient, li.ambient, li.ambient)}" '
               'diffuse="0 0 0" specular="0 0 0"/>\n')
     return assets, world, visual
+
+
+def _pole_xml(name: str, p: Pole) -> str:
+    """A pole's geom (material ``name``): on the world body if it stands still, else in a mocap
+    body of its own at its t = 0 position."""
+    size = f'size="{_v(p.radius, p.height / 2)}" material="{name}" contype="0" conaffinity="1"'
+    if not p.moving:
+        return f'    <geom name="{name}" type="cylinder" pos="{_v(*p.centre)}" {size}/>\n'
+    return (f'    <body name="{name}" mocap="true" pos="{_v(*p.centre)}">\n'
+            f'      <geom name="{name}" type="cylinder" {size}/>\n'
+            '    </body>\n')

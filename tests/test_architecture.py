@@ -12,7 +12,8 @@ from pathlib import Path
 CORE = ["eventkit", "eventkit.cli", "eventkit.perception", "eventkit.recording",
         "eventkit.importers", "eventkit.convert", "eventkit.info", "eventkit.benchmarks",
         "eventkit.framehough", "eventkit.headmotion", "eventkit.export", "eventkit.replayfile",
-        "eventkit.scene", "eventkit.synthetic"]
+        "eventkit.scene", "eventkit.scenegen", "eventkit.clutter", "eventkit.scenefile",
+        "eventkit.groundtruth", "eventkit.synthetic"]
 READERS = ["pipelines.replay", "pipelines.metrics", "pipelines.figures", "pipelines.rrd",
            "pipelines.batch", "pipelines.headmotion", "pipelines.pole_metrics",
            "pipelines.pole_comparison"]

@@ -194,8 +194,10 @@ def _crawl_states(sim, n_ticks=3000, every=60, command=0):
 
 
 @pytest.mark.parametrize("scene,kw", [("paper-case2", {}), ("paper-case1", {"floor": "checker"}),
-                                      ("random", {"rng": 4})])
+                                      ("random", {"rng": 4}), ("clutter", {"rng": 7})])
 def test_culled_frames_are_mujocos_bit_for_bit(scene, kw, egl):
+    """Also with moving poles (clutter 7: a moving target and two moving look-alikes), which
+    are drawn as the static geoms are, wherever they are."""
     sim = SnakeSim(make_scene(scene, **kw))
     states = _crawl_states(sim, command=1)
     try:

@@ -68,7 +68,7 @@ def test_rrd_of_paper_case(short_recording, short_replay, tmp_path):
     with h5py.File(short_replay) as h5:
         has_paper_depth = bool(np.isfinite(h5["depth/distance"][()]).any())
         has_robust_depth = bool(np.isfinite(h5["depth/distance_robust"][()]).any())
-    expected = set(ENTITY.paths()) - {ENTITY.distractors}  # paper case 2 has none
+    expected = set(ENTITY.paths()) - {ENTITY.distractors, ENTITY.lookalikes}  # none in case 2
     if not has_paper_depth:
         expected.discard(ENTITY.depth_paper)
     if not has_robust_depth:  # a 4 s run: the robust fit needs 4 s of detections
