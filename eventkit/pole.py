@@ -34,7 +34,8 @@ from eventkit.config import check_bools, check_ints, check_numbers
 from eventkit.errors import ConfigError, EventkitError
 from eventkit.events import check_monotonic
 from eventkit.lines import LINE_DTYPE, cluster_lines, extract_lines, line_column  # noqa: F401
-from eventkit.pole_robust import Track, event_columns, robust_pole, robust_pole_fast
+from eventkit.pole_robust import Track, event_columns
+from eventkit.pole_target import robust_pole, robust_pole_fast
 from eventkit.slots import advance, check_not_before, slot_runs
 
 POLE_DTYPE = np.dtype([("t", "<i8"), ("theta", "<f4"), ("width", "<f4"), ("offset", "<f4"),
@@ -156,15 +157,49 @@ class PoleConfig:
     (ours; the pole moves several px per slot)."""
     column_at_slot_end: bool = True
     """Robust: report the column at the slot's end (its ``t``) rather than its mid (ours)."""
+    # --- target identity (eventkit.pole_target) ------------------------------------------
+    acquire_min_share: float = 0.5
+    """Robust, first lock: a pair is pole-like with at least this share of the strongest
+    pair's support (ours; docs/algorithms.md, "Target identity")."""
+    acquire_extent_share: float = 1.0
+    """Robust, first lock: of the pole-like pairs, those whose weaker edge covers at least
+    this share of the tallest one's image rows compete, nearest the centre first (ours: a
+    pole spans the view; a box or a short cylinder behind it does not)."""
+    confirm_by_acquisition: bool = True
+    """Robust: a tentative track is confirmed only by pairs the first-lock rule picks
+    (ours); otherwise by any pair consistent with it."""
+    weak_edge: bool = False
+    """Robust: measure a locked target from one edge and its width when the other edge,
+    in view, makes no line (ours)."""
+    confirm_hits: int = 5
+    """Robust: pairs a track must report before it is the target and keeps its identity
+    (ours; a quarter of a second of consistent pairs)."""
+    memory_s: float = 4.0
+    """Robust: how long a target that is lost (nothing for ``track_timeout_slots``) keeps
+    its identity, s; meanwhile only a pair where it was last seen re-acquires it (ours:
+    longer than the head swing's half period, 1.6 s, and a turn)."""
+    reacquire_gate_px: float = 10.0
+    """Robust: column gate around a lost target's last column, px (ours: the swing moves
+    the pole by up to ±38 px, but it comes back where it left)."""
+    reacquire_width_frac: float = 0.25
+    """Robust: width gate for a lost target, a share of its width (ours: over ``memory_s``
+    the approach widens a pole at 0.5 m by up to 30 %)."""
+    weak_edge_gate_px: float = 3.0
+    """Robust: a locked target with both edges in view but no pair is measured from one
+    edge when a line lies this close to one predicted edge, px (ours; the network's ±3 px
+    inhibition)."""
 
     def __post_init__(self) -> None:
         check_numbers("pole", self, [
             "slot_ms", "max_dtheta_deg", "min_width_px", "row", "max_tilt_deg",
             "gate_column_px", "track_preference", "width_noise_px", "width_process",
             "single_edge_margin_px", "drift_prior_px_s", "replace_ratio", "max_accel_px_s2",
-            "refine_window_px", "refine_inner_frac"], minimum=None)
+            "refine_window_px", "refine_inner_frac", "acquire_min_share",
+            "acquire_extent_share", "memory_s", "reacquire_gate_px", "reacquire_width_frac",
+            "weak_edge_gate_px"], minimum=None)
         check_bools("pole", self, ["drift_correction", "column_at_slot_end", "single_edge",
-                                   "merge_moving", "refine_events"])
+                                   "merge_moving", "refine_events", "confirm_by_acquisition",
+                                   "weak_edge"])
         check_numbers("pole", self, ["slot_ms"], strict=True)
         if round(self.slot_ms * 1000) < 1:
             raise ConfigError(f"pole.slot_ms={self.slot_ms!r}: must be at least 0.001 ms")
@@ -179,7 +214,8 @@ class PoleConfig:
         if not math.isfinite(self.row):
             raise ConfigError(f"pole.row={self.row!r}: must be a finite row, px")
         check_ints("pole", self, ["sensor_width", "sensor_height", "min_support", "max_lines",
-                                  "track_timeout_slots", "refine_min_events"], minimum=1)
+                                  "track_timeout_slots", "refine_min_events", "confirm_hits"],
+                   minimum=1)
         check_ints("pole", self, ["cluster_dtheta_deg", "cluster_drho_px", "coast_slots"])
         if self.max_width_px is not None and (
                 isinstance(self.max_width_px, bool)
@@ -195,8 +231,11 @@ class PoleConfig:
         check_numbers("pole", self, ["gate_column_px", "width_noise_px", "width_process",
                                      "max_accel_px_s2",
                                      "drift_prior_px_s", "refine_window_px"], strict=True)
-        check_numbers("pole", self, ["single_edge_margin_px", "refine_inner_frac"])
-        for name in ("track_preference", "replace_ratio"):
+        check_numbers("pole", self, ["single_edge_margin_px", "refine_inner_frac", "memory_s",
+                                     "reacquire_gate_px", "reacquire_width_frac",
+                                     "weak_edge_gate_px"])
+        for name in ("track_preference", "replace_ratio", "acquire_min_share",
+                     "acquire_extent_share"):
             if not (0 <= getattr(self, name) <= 1):
                 raise ConfigError(f"pole.{name}={getattr(self, name)!r}: must lie in [0, 1]")
 
@@ -204,6 +243,11 @@ class PoleConfig:
     def width_limit_px(self) -> float:
         """The largest width the robust method accepts, px (see :attr:`max_width_px`)."""
         return float(self.sensor_width - 2 if self.max_width_px is None else self.max_width_px)
+
+    @property
+    def memory_slots(self) -> int:
+        """:attr:`memory_s` in slots (at least ``track_timeout_slots``)."""
+        return max(self.track_timeout_slots, int(round(self.memory_s * 1000 / self.slot_ms)))
 
     @property
     def slot_us(self) -> int:

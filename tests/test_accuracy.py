@@ -50,6 +50,17 @@ def test_pole_good_rate(metrics, scene):
     assert metrics[scene]["pole_good_rate"] >= 0.90
 
 
+KEEP_GOOD = {"paper-case1": 0.93, "paper-case2": 0.95}
+"""The paper cases' good rates that target identity must keep (issue: look-alikes)."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene", SCENES)
+def test_pole_good_rate_keeps_the_paper_level(metrics, scene):
+    assert metrics[scene]["pole_good_rate"] >= KEEP_GOOD[scene]
+    assert metrics[scene]["pole_good_near_rate"] >= 0.90
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("scene", SCENES)
 def test_pole_good_near_rate_and_errors(metrics, scene):

@@ -515,7 +515,7 @@ def test_a_pair_is_reported_with_its_own_width_not_the_filters():
     cfg = PoleConfig()
     track = pr.new_track(0, 60.0, 0.0, 6.0, cfg)
     c = np.zeros(len(pr.CAND_FIELDS))
-    c[[pr._TH, pr._W, pr._COL, pr._STR, pr._TMID]] = 90.0, 9.0, 60.0, 40.0, cfg.slot_us / 2
-    (_, width, _, edges), after = pr._report_pair(c, track, 1, cfg)
+    c[[pr.C_TH, pr.C_W, pr.C_COL, pr.C_STR, pr.C_TMID]] = 90.0, 9.0, 60.0, 40.0, cfg.slot_us / 2
+    (_, width, _, edges), after = pr.report_pair(c, track, 1, cfg)
     assert (width, edges) == (9.0, 2)
     assert 6.0 < after.width[0] < 9.0    # the filter moved toward the measurement, not to it

@@ -1,7 +1,9 @@
 """The robust pole method's numba kernels (eventkit/_pole_kernel.py) against their reference.
 
-The kernels must give the reference's poles and tracks bit for bit (docs/design.md: a gate
-decided on the last bit changes which pair wins), so every comparison here is exact.
+The kernels compute a slot's lines and candidate pairs; the decision is the same Python code
+for both paths (eventkit/pole_target.py). Poles and tracks must still come out bit for bit
+alike (docs/design.md: a gate decided on the last bit changes which pair wins), so every
+comparison here is exact.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from hypothesis import strategies as st
 
 from eventkit import _pole_kernel as K
 from eventkit import pole_robust as R
+from eventkit import pole_target as T
 from eventkit.events import EVENT_DTYPE, SPIKE_DTYPE, make_events
 from eventkit.lines import LINE_DTYPE, follow_motion, line_column, merge_moving
 from eventkit.pole import PoleConfig, PoleDetector
@@ -51,7 +54,7 @@ def _swinging_pole(seed: int, seconds: float = 4.0) -> np.ndarray:
     return events[np.argsort(events["t"], kind="stable")]
 
 
-STREAMS = {seed: _swinging_pole(seed) for seed in range(3)}
+STREAMS = {seed: _swinging_pole(seed) for seed in range(5)}
 SPIKES = {seed: HoughSNN().process(ev) for seed, ev in STREAMS.items()}
 
 CONFIGS = {
@@ -159,11 +162,14 @@ def _random_track(rng, slot):
         return None
     width = rng.uniform(2, 60)
     a = rng.normal(0, 1, (2, 2))
-    track = R.Track(slot - int(rng.integers(1, 13)), float(rng.uniform(-30, 160)),
+    col = float(rng.uniform(-30, 160))
+    track = R.Track(slot - int(rng.integers(1, 100)), col,
                     float(rng.normal(0, 4)), np.array([width, rng.normal(0, 0.5)]),
                     a @ a.T * rng.uniform(0.01, 4), single=int(rng.integers(0, 12)),
                     strength=float(rng.integers(0, 30)), hits=int(rng.integers(1, 9)),
-                    theta=float(rng.uniform(70, 110)))
+                    theta=float(rng.uniform(70, 110)),
+                    identity_width=float(width * rng.uniform(0.7, 1.3)),
+                    span=(col - float(rng.uniform(0, 40)), col + float(rng.uniform(0, 40))))
     if rng.random() < 0.7:
         track.mid = (float(rng.uniform(0, 128)), float(track.slot * SLOT + 20_000))
     return track
@@ -187,9 +193,9 @@ def test_slot_kernel_equals_the_reference(seed, drift, at_end, merge, refine, si
     events = None if fields is None else (
         ev["x"].astype(np.float64), ev["y"].astype(np.float64),
         (ev["t"] - start).astype(np.float64), ev["p"] != 0)
-    ref = R.robust_pole(sp["theta"].astype(np.int64), sp["rho"].astype(np.int64),
+    ref = T.robust_pole(sp["theta"].astype(np.int64), sp["rho"].astype(np.int64),
                         sp["t"] - start, sp["polarity"], cfg, track, slot, None, events)
-    fast = R.robust_pole_fast(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg, track,
+    fast = T.robust_pole_fast(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg, track,
                               slot, None, fields, t0=start, events_t0=start)
     assert fast[0] == ref[0]
     assert_same_track(fast[1], ref[1])
@@ -205,14 +211,14 @@ def test_integer_weights_run_the_kernels_and_others_the_reference(monkeypatch):
         for k in range(40):
             sp, ev = _random_slot(rng, 100 + k)
             w = weights[:sp.size]
-            ref = R.robust_pole(sp["theta"].astype(np.int64), sp["rho"].astype(np.int64),
+            ref = T.robust_pole(sp["theta"].astype(np.int64), sp["rho"].astype(np.int64),
                                 sp["t"] - (100 + k) * SLOT, sp["polarity"], cfg, None,
                                 100 + k, w, None)
-            fast = R.robust_pole_fast(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg,
+            fast = T.robust_pole_fast(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg,
                                       None, 100 + k, w, t0=(100 + k) * SLOT)
             assert fast[0] == ref[0]
-    monkeypatch.setattr(R, "kernels_match_numpy", lambda: False)
-    monkeypatch.setattr(K, "robust_slot_kernel", None)  # must not be called
+    monkeypatch.setattr(T, "kernels_match_numpy", lambda: False)
+    monkeypatch.setattr(K, "slot_candidates_kernel", None)  # must not be called
     a, _ = _replay(PoleDetector(), 0)
     b, _ = _replay(PoleDetector(reference=True), 0)
     assert a.tobytes() == b.tobytes()
@@ -223,8 +229,6 @@ def test_this_machine_runs_the_kernels():
 
 
 def test_the_kernels_constants_are_the_references():
-    assert (K._SINGLE_EDGE_MIN_HITS, K._COAST_MIN_HITS) == (R.SINGLE_EDGE_MIN_HITS,
-                                                            R.COAST_MIN_HITS)
     assert R.CAND_FIELDS[K._VEL] == "velocity" and R.CAND_FIELDS[K._COFF] == "column_off"
     assert LINE_DTYPE.names[K._L_SUP] == "support" and LINE_DTYPE.names[K._L_STR] == "s_tr"
     assert len(R.kernel_params(PoleConfig())) == K.N_PARAMS
@@ -266,11 +270,6 @@ def test_merge_and_pairs_kernels_equal_the_references(seed):
     cand = K.pair_candidates_kernel(_as_array(lp), _as_array(lm), R.kernel_params(cfg))
     ref = R.pair_candidates(lp, lm, cfg)
     np.testing.assert_array_equal(cand, ref)
-    if ref.shape[0]:
-        assert K.strongest(cand, np.ones(len(cand), np.bool_)) == R._strongest(ref)
-        mask = rng.random(len(cand)) < 0.5
-        if mask.any():
-            assert K.strongest(cand, mask) == R._strongest(ref, np.flatnonzero(mask))
 
 
 def test_column_kernel_equals_line_column():
