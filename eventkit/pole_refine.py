@@ -25,7 +25,7 @@ import numpy as np
 from eventkit._refine_kernel import refine_kernel
 
 if TYPE_CHECKING:
-    from eventkit.pole import PoleConfig
+    from eventkit.pole_config import PoleConfig
 
 REFINE_ITERATIONS = 2
 """Selections and fits per pair: the second about the first fit's sheets."""

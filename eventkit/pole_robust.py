@@ -41,7 +41,7 @@ from eventkit.lines import line_column
 from eventkit.pole_refine import refine_pair
 
 if TYPE_CHECKING:
-    from eventkit.pole import PoleConfig
+    from eventkit.pole_config import PoleConfig
 
 CAND_FIELDS = ("theta", "width", "column", "strength", "total", "t_mid", "velocity",
                "column_on", "column_off")

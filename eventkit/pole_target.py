@@ -57,7 +57,7 @@ from eventkit.pole_robust import (
 )
 
 if TYPE_CHECKING:
-    from eventkit.pole import PoleConfig
+    from eventkit.pole_config import PoleConfig
 
 SINGLE_EDGE_MIN_HITS = 3
 """Pairs a track must have reported before its width stands in for a missing edge."""

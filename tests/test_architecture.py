@@ -103,3 +103,82 @@ def test_only_the_demo_and_the_replay_benchmark_import_the_simulator():
 
 def test_the_simulator_never_imports_the_pipelines():
     assert _offenders("recorders", {"pipelines", "datasets"}, set()) == {}
+
+
+# --- no circle of imports, counting every import statement (type-checking ones included)
+
+PACKAGES = ("eventkit", "recorders", "pipelines", "datasets")
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imported_modules(path: Path, known: set[str]) -> set[str]:
+    """The project's modules that ``path`` imports anywhere (``from a.b import c`` counts
+    ``a.b.c`` when that is a module, else ``a.b``)."""
+    here = _module_name(path)
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module is not None:
+            base = node.module
+            if node.level:
+                pkg = here.split(".")[:len(here.split(".")) - node.level
+                                      + (path.name == "__init__.py")]
+                base = ".".join([*pkg, node.module])
+            names = [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base
+                     for a in node.names]
+        else:
+            continue
+        found |= {n for n in names if n in known and n != here}
+    return found
+
+
+def _graph() -> dict[str, set[str]]:
+    paths = [p for pkg in PACKAGES for p in _sources(pkg)]
+    known = {_module_name(p) for p in paths}
+    return {_module_name(p): _imported_modules(p, known) for p in paths}
+
+
+def _circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_circle_finder_finds_a_circle():
+    assert _circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_circle_of_imports():
+    graph = _graph()
+    assert "eventkit.pole_config" in graph["eventkit.pole"]
+    assert _circles(graph) == []
