@@ -5,6 +5,7 @@ import it from here, and none of them from another."""
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -214,7 +215,7 @@ class PoleConfig:
         """:attr:`memory_s` in slots (at least ``track_timeout_slots``)."""
         return max(self.track_timeout_slots, int(round(self.memory_s * 1000 / self.slot_ms)))
 
-    @property
+    @functools.cached_property
     def slot_us(self) -> int:
         """The time slot in integer µs."""
         return int(round(self.slot_ms * 1000))

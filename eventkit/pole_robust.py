@@ -108,13 +108,20 @@ class Track:
     (where a lost target comes back: the head's swing carries it across this range)."""
 
     def predict(self, slot: int, cfg: PoleConfig) -> tuple[float, np.ndarray, np.ndarray]:
-        """Column, width state and covariance predicted for ``slot``."""
+        """Column, width state and covariance predicted for ``slot`` (the arrays are the
+        track's own until it changes: do not write to them)."""
+        memo = self.__dict__.get("_predicted")
+        if memo is not None and memo[0] == slot and memo[1] is cfg:
+            return memo[2]
         gap = slot - self.slot
         f = np.array([[1.0, gap], [0.0, 1.0]])
         x = f @ self.width
         q = (cfg.width_process * max(float(x[0]), 1.0)) ** 2
         noise = q * np.array([[gap ** 3 / 3, gap ** 2 / 2], [gap ** 2 / 2, gap]])
-        return self.column + self.velocity * gap, x, f @ self.cov @ f.T + noise
+        out = (self.column + self.velocity * gap, x, f @ self.cov @ f.T + noise)
+        # the slot's decision asks for it several times (gates, update, one-edge report)
+        self.__dict__["_predicted"] = (slot, cfg, out)
+        return out
 
 
 def swept(track: Track, slot: int, column: float) -> tuple[float, float]:
