@@ -55,8 +55,10 @@ def _call(task: Task) -> TaskResult:
         value = task.fn(**task.kwargs)
         return TaskResult(task.key, True, value, None, time.perf_counter() - start)
     except Exception as e:  # noqa: BLE001 - a failed task is a row, not a crash
-        message = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
-        if not isinstance(e, EventkitError):
+        if isinstance(e, EventkitError) and str(e):
+            message = str(e)  # says what, where and what to do, as every command prints it
+        else:
+            message = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
             message += " | " + traceback.format_exc(limit=3).strip().splitlines()[-1]
         return TaskResult(task.key, False, None, message, time.perf_counter() - start)
 

@@ -246,3 +246,16 @@ def test_bench_save_writes_every_row_and_refuses_bad_names_before_running(run_cl
         status, stdout, err = run_cli("bench", "io", "--save", bad)
         assert_one_line_error(status, err, "--save", word)
         assert stdout == "" and not bad.exists()
+
+
+def test_replay_errors_read_as_convert_errors(tmp_path, run_cli):
+    # the same file refused by both commands: the same message, without an error class
+    src = tmp_path / "other.h5"
+    with h5py.File(src, "w") as h5:
+        h5["something"] = np.arange(3)
+    _, _, convert_err = run_cli("convert", src, tmp_path / "o.h5")
+    status, _, err = run_cli("replay", src, "--out", tmp_path / "out")
+    assert status != 0
+    first = err.strip().splitlines()[0]
+    assert first.startswith("eventkit: error: ") and "Error:" not in first
+    assert convert_err.strip().removeprefix("eventkit: error: ") in first
