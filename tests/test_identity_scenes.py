@@ -54,3 +54,31 @@ def test_a_look_alike_as_central_as_the_pole(closed_loop):
     m = closed_loop("random", 1)
     assert m["reached"]
     assert m["pole_good_rate"] >= GOOD
+
+
+@pytest.mark.slow
+def test_clutter_look_alikes_aside_and_entering_late(closed_loop):
+    # clutter-003: a dark target ahead, a bright look-alike 32 deg off and two moving ones
+    # entering late (docs/simulator.md, "Clutter scenes")
+    m = closed_loop("clutter", 3, 150.0)
+    assert m["reached"]
+    assert m["pole_good_rate"] >= 0.85
+
+
+@pytest.mark.slow
+def test_a_moving_target_is_followed_and_reached(closed_loop):
+    # clutter-006: the target moves sideways at 1.2 cm/s and away at 0.6 cm/s, a dark
+    # look-alike enters late
+    m = closed_loop("clutter", 6, 150.0)
+    assert m["reached"]
+    assert m["pole_good_rate"] >= 0.85
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="reached: timeout 4.3 m short, good 0.00 (the bright "
+                   "target's shaded edge makes no line at the start, so no pair of it is "
+                   "pole-like; a dark look-alike 20 deg further out takes the first lock)")
+def test_a_bright_target_among_dark_look_alikes(closed_loop):
+    m = closed_loop("clutter", 5, 150.0)
+    assert m["reached"]
+    assert m["pole_good_rate"] >= 0.85
