@@ -5,23 +5,24 @@ edge pairs; this module decides, slot by slot, which of them is *the* pole the r
 so that a look-alike that is briefly stronger, passes behind the target or enters the view
 does not take the track. The rules (measured in docs/algorithms.md, "Target identity"):
 
-1. **First lock.** Without a track, the candidates at least ``acquire_min_share`` as strong as
-   the strongest are pole-like; of those whose weaker edge's events cover at least
+1. **First lock.** Without a track, a candidate is pole-like with at least
+   ``acquire_min_share`` of the strongest's support and edges that are each other's nearest
+   strong line of the other polarity; of those whose weaker edge's events cover at least
    ``acquire_extent_share`` of the tallest one's image rows (a pole spans the view, a box or
    a short cylinder does not), the one nearest the view's centre column starts a tentative
-   track. A tentative track is moved by the same rule whenever another pair wins it.
-2. **Confirmation.** After ``confirm_hits`` pairs the track is the target (*locked*).
+   track.
+2. **Confirmation.** A tentative track is updated only by the pair the first-lock rule picks
+   (``confirm_by_acquisition``); after ``confirm_hits`` pairs it is the target (*locked*).
 3. **Keeping it.** A locked track takes the strongest pair consistent with its prediction
-   (column gate, width gate), however strong any other pair is; inconsistent pairs never
-   replace it. Without a consistent pair it is measured from one edge and its own width
-   when a line lies at one of its predicted edges: the other edge out of view, or too weak
-   for a line (a bright pole's shaded side against a wall of nearly its grey). Otherwise it
-   coasts for ``coast_slots``, then waits.
+   (column gate, width gate, and a width near its slow identity width), however strong any
+   other pair is; inconsistent pairs never replace it. Without a consistent pair it is
+   measured from one edge and its width when the other edge is out of view, or by a pair
+   between its last column and its prediction of about its width (:func:`same_object`);
+   otherwise it coasts for ``coast_slots``, then waits.
 4. **Re-acquisition.** A locked track that has seen nothing for ``track_timeout_slots`` keeps
-   its identity for ``memory_s``: it is re-acquired only by a pair within
-   ``reacquire_gate_px`` of where it was last seen and of a width within
-   ``reacquire_width_frac`` of its own, never by the strongest pair. After that the first
-   lock starts again.
+   its identity for ``memory_s``: only a pair within the columns it swept lately, widened by
+   ``reacquire_gate_px``, and of a width within ``reacquire_width_frac`` of its own
+   re-acquires it, never the strongest pair. After that the first lock starts again.
 """
 
 from __future__ import annotations
