@@ -127,11 +127,10 @@ def _identity_width(track: Track) -> float:
     return w if math.isfinite(w) else float(track.width[0])
 
 
-def _identity_gates(track: Track, cfg: PoleConfig) -> tuple[float, float, float]:
-    """The identity width and the wide gates that still say "the same object", px."""
+def _identity_gates(track: Track, cfg: PoleConfig) -> tuple[float, float]:
+    """The identity width and the wide column gate that still says "the same object", px."""
     width = _identity_width(track)
-    gate = max(cfg.reacquire_gate_px, SAME_OBJECT_WIDTHS * width)
-    return width, gate, cfg.reacquire_width_frac * width
+    return width, max(cfg.reacquire_gate_px, SAME_OBJECT_WIDTHS * width)
 
 
 def consistent(cand: np.ndarray, track: Track, slot: int, cfg: PoleConfig) -> np.ndarray:
@@ -163,7 +162,7 @@ def same_object(cand: np.ndarray, track: Track, slot: int, cfg: PoleConfig) -> n
         # between where it was and where its velocity puts it: a velocity measured where
         # the swing reverses can be far off
         lo, hi = min(pred, track.column), max(pred, track.column)
-        width, col_gate, _ = _identity_gates(track, cfg)
+        width, col_gate = _identity_gates(track, cfg)
     col = cand[:, C_COL]
     return ((col >= lo - col_gate) & (col <= hi + col_gate)
             & _similar_width(cand[:, C_W], width, cfg.reacquire_width_frac))
