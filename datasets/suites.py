@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from eventkit.errors import EventkitError
-from eventkit.recording import Recording
+from eventkit.io.recording import Recording
 
 MANIFEST = Path(__file__).with_name("suites.json")
 
@@ -46,11 +46,19 @@ def suites() -> dict[str, list[Entry]]:
 
 
 def suite(name: str) -> list[Entry]:
-    """The entries of one suite; an unknown name lists the known ones."""
+    """The entries of one suite: a name of the manifest, or the short form
+    ``KIND:FIRST-LAST:DURATION`` itself (``random:0-99:120``); anything else lists the known
+    suites."""
     known = suites()
-    if name not in known:
-        raise EventkitError(f"dataset {name!r} unknown; known suites: {', '.join(known)}")
-    return known[name]
+    if name in known:
+        return known[name]
+    if name.count(":") == 2:
+        try:
+            return _expand(name)
+        except (ValueError, TypeError):
+            pass
+    raise EventkitError(f"dataset {name!r} unknown; known suites: {', '.join(known)}, or "
+                        "KIND:FIRST-LAST:SECONDS (e.g. random:0-9:120)")
 
 
 def is_complete(path: Path) -> bool:
@@ -64,23 +72,56 @@ def is_complete(path: Path) -> bool:
         return False
 
 
-def build_suite(name: str, out_dir, *, force: bool = False, dvs: str = "clean",
-                log: Callable[[str], None] = print) -> list[Path]:
-    """Record every entry of suite ``name`` into ``out_dir`` (complete files are skipped),
-    with the DVS emulator preset ``dvs`` (``clean`` or ``realistic``)."""
+def record_entry(*, scene: str, seed: int, duration_s: float, dvs: str, path: str,
+                 sets: list[str]) -> dict:
+    """Record one suite entry (a task of :func:`build_suite`): its row of the build table.
+
+    The render runs in this process (``workers=1``): a pool's or Dask's worker may not
+    start processes of its own, and the file is the same either way."""
     from recorders.loop import RecordConfig, record
 
+    config = RecordConfig(scene=scene, seed=seed, duration_s=duration_s, dvs=dvs)
+    result = record(config, path, sets=sets, force=True, progress=False, workers=1)
+    return {"file": path, "outcome": result.outcome, "t_s": round(result.t_s, 2),
+            "distance_m": round(result.distance_m, 3), "events": result.events,
+            "summary": result.summary()}
+
+
+def build_suite(name: str, out_dir, *, force: bool = False, dvs: str = "clean",
+                sets: tuple[str, ...] = (), executor: str = "serial",
+                workers: int | None = None, scheduler: str | None = None,
+                progress: bool | None = None, log: Callable[[str], None] = print) -> list:
+    """Record every entry of suite ``name`` into ``out_dir`` with the DVS emulator preset
+    ``dvs`` (``clean`` or ``realistic``) and ``sets`` (``--set``, e.g.
+    ``perception.detector=mod:Cls`` to let a plugin detector steer).
+
+    Complete files are skipped (an interrupted build resumes), unless ``force``. Entries
+    run on ``executor`` (``serial``, ``processes`` or ``dask``, as ``replay`` does); the
+    recordings are the same files whatever the executor. Returns the task results in suite
+    order; a failed entry is a result with its error, the others are kept. A bad ``sets``
+    or ``dvs`` raises :class:`~eventkit.errors.EventkitError` before anything is recorded.
+    """
+    from pipelines.executors import Task, run_tasks
+    from recorders.loop import RecordConfig
+    from recorders.record_config import resolve_configs
+
+    entries = suite(name)
+    for entry in entries[:1]:  # a bad --set or preset fails here, before any recording
+        resolve_configs(RecordConfig(scene=entry.scene, seed=entry.seed, dvs=dvs), sets)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for entry in suite(name):
+    tasks = []
+    for entry in entries:
         path = out_dir / f"{entry.name}.h5"
-        paths.append(path)
         if is_complete(path) and not force:
             log(f"skip {path} (complete)")
             continue
-        config = RecordConfig(scene=entry.scene, seed=entry.seed, duration_s=entry.duration_s,
-                              dvs=dvs)
-        result = record(config, path, force=True)
-        log(result.summary())
-    return paths
+        tasks.append(Task(str(path), record_entry, {
+            "scene": entry.scene, "seed": entry.seed, "duration_s": entry.duration_s,
+            "dvs": dvs, "path": str(path), "sets": list(sets)}))
+    results = run_tasks(tasks, executor=executor, workers=workers, scheduler=scheduler,
+                        progress=progress, desc="record")
+    for r in results:
+        if r.ok:
+            log(r.value["summary"])
+    return results

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -18,8 +19,7 @@ def bearing_rad(column_px, *, fov_deg: float = 65.0, width: int = 128):
     >>> round(float(np.degrees(bearing_rad(127.5))), 9)   # 64 px right of the axis: the edge
     32.5
     """
-    cam = Camera(width=width, fov_deg=fov_deg)
-    return np.arctan((np.asarray(column_px, np.float64) - cam.cx) / cam.focal_px)
+    return Camera(width=width, fov_deg=fov_deg).bearing_rad(column_px)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,3 +61,40 @@ class Camera:
     def cy(self) -> float:
         """Row of the optical axis in pixel-index coordinates (63.5 on a DVS128)."""
         return (self.height - 1) / 2
+
+    def bearing_rad(self, column_px):
+        """Bearing of image column ``column_px`` from the optical axis, rad (+ right)."""
+        return np.arctan((np.asarray(column_px, np.float64) - self.cx) / self.focal_px)
+
+
+DVS128 = Camera()
+"""The paper's sensor: 128×128 px, 65° horizontal field of view."""
+
+
+class CameraBound:
+    """Mixin of the stage configs that depend on the camera (pole, depth, control, frames).
+
+    The camera is not a field: it is never stored in a file's ``config`` (the recording's
+    own size and field of view are), and ``--set`` cannot change it. A stage binds its
+    config to the one camera it is handed (:meth:`on`); an unbound config sees the DVS128.
+
+    Examples
+    --------
+    >>> from eventkit.perception.depth import DepthConfig
+    >>> cfg = DepthConfig().on(Camera(width=240, height=180))
+    >>> cfg.camera.width, DepthConfig().camera.width
+    (240, 128)
+    """
+
+    @property
+    def camera(self) -> Camera:
+        """The camera this config is bound to (the DVS128 if none)."""
+        return self.__dict__.get("_camera", DVS128)
+
+    def on(self, camera: Camera | None):
+        """A copy of this config bound to ``camera`` (None: this config as it is)."""
+        if camera is None:
+            return self
+        bound = copy.copy(self)
+        object.__setattr__(bound, "_camera", camera)
+        return bound

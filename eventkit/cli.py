@@ -46,8 +46,8 @@ def _positive_int(text: str) -> int:
 
 
 def _add_convert(sub) -> None:
-    from eventkit.export import EXPORT_FORMATS
-    from eventkit.importers import FORMATS
+    from eventkit.io.export import EXPORT_FORMATS
+    from eventkit.io.importers import FORMATS
 
     p = sub.add_parser("convert", help="import a real recording into an eventkit .h5, or "
                        "export it", description="Import AEDAT 2/4, EVT 2/3, text, .npy, DSEC "
@@ -65,7 +65,7 @@ def _add_convert(sub) -> None:
     p.add_argument("--sort", action="store_true",
                    help="sort events by time instead of refusing decreasing timestamps")
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
-    from eventkit.h5out import COMPRESSIONS, DEFAULT_COMPRESSION
+    from eventkit.io.compression import COMPRESSIONS, DEFAULT_COMPRESSION
 
     p.add_argument("--compression", default=DEFAULT_COMPRESSION, choices=COMPRESSIONS,
                    help=_compression_help(COMPRESSIONS, DEFAULT_COMPRESSION))
@@ -74,8 +74,9 @@ def _add_convert(sub) -> None:
 
 def _compression_help(choices: Sequence[str], default: str) -> str:
     """``--compression``'s help: each name with its codec and level from the writer's table
-    (:data:`eventkit.h5out.BLOSC_CODECS`), so that the help cannot drift from what is written."""
-    from eventkit.h5out import BLOSC_CODECS
+    (:data:`eventkit.io.compression.BLOSC_CODECS`), so that the help cannot drift from what
+    is written."""
+    from eventkit.io.compression import BLOSC_CODECS
 
     plain = {"gzip": "readable without hdf5plugin", "none": "uncompressed"}
     named = []
@@ -94,7 +95,7 @@ def _add_sensor_flags(p) -> None:
 
 
 def _cmd_convert(args) -> int:
-    from eventkit.convert import convert
+    from eventkit.io.convert import convert
 
     result = convert(args.input, args.output, format=args.format, width=args.width,
                      height=args.height, sort=args.sort, force=args.force,
@@ -105,7 +106,7 @@ def _cmd_convert(args) -> int:
 
 
 def _add_info(sub) -> None:
-    from eventkit.importers import FORMATS
+    from eventkit.io.importers import FORMATS
 
     p = sub.add_parser("info", help="summarise a recording or any importable file")
     p.add_argument("file")
@@ -116,7 +117,7 @@ def _add_info(sub) -> None:
 
 
 def _cmd_info(args) -> int:
-    from eventkit.info import info
+    from eventkit.io.info import info
 
     summary = info(args.file, format=args.format, width=args.width, height=args.height)
     if args.json:
@@ -148,6 +149,7 @@ def _add_record(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dvs", default="clean", choices=("clean", "realistic"))
     p.add_argument("--renderer", default="auto", choices=("auto", "egl", "raycast"))
+    _add_detector_flag(p)
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a parameter, e.g. sim.head_stabilisation=gyro")
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
@@ -155,14 +157,15 @@ def _add_record(sub) -> None:
 
 
 def _cmd_record(args) -> int:
-    from eventkit.h5out import check_output_path
+    from eventkit.io.publish import check_output_path
 
     check_output_path(args.out, force=args.force)  # before minutes of simulation
     from recorders.loop import RecordConfig, record
 
     config = RecordConfig(scene=args.scene, duration_s=args.duration, seed=args.seed,
                           dvs=args.dvs, renderer=args.renderer)
-    result = record(config, args.out, sets=args.sets, force=args.force)
+    sets = ([f"perception.detector={args.detector}"] if args.detector else []) + args.sets
+    result = record(config, args.out, sets=sets, force=args.force)
     t = result.timers
     print(f"real-time factor {result.t_s / result.wall_s:.2f} (physics {t['physics']:.1f} s, "
           f"render {t['render']:.1f} s, emulate {t['emulate']:.1f} s, "
@@ -206,12 +209,12 @@ BENCH_RUNNERS = {"dvs": _bench_dvs, "record": _bench_record, "replay": _bench_re
 
 
 def _cmd_bench(args) -> int:
-    from eventkit.benchmarks import run_benchmarks
+    from eventkit.benchmarks import run_benchmarks, save_path
 
-    save = _bench_save_path(args.save) if args.save else None  # before minutes of work
+    save = save_path(args.save) if args.save else None  # before minutes of work
     rows = run_benchmarks(args.which, n_events=args.events, runners=BENCH_RUNNERS)
     if save is not None:
-        from eventkit.h5out import written_atomically
+        from eventkit.io.publish import written_atomically
 
         with written_atomically(save) as tmp:
             tmp.write_text(json.dumps(rows, indent=1) + "\n")
@@ -230,23 +233,8 @@ def _cmd_bench(args) -> int:
         if "machine" in table:
             print(f"machine: {table.pop('machine').iloc[0]}")
         for _, group in table.groupby("benchmark", sort=False):
-            print(group.dropna(axis=1, how="all").to_string(index=False))
+            _print_table(group)
     return 0
-
-
-def _bench_save_path(name: str) -> Path:
-    from eventkit.h5out import check_output_path
-
-    path = Path(name)
-    if path.suffix.lower() != ".json":
-        raise EventkitError(f"--save {name}: name the file .json")
-    if not path.parent.is_dir():
-        raise EventkitError(f"--save {name}: folder {path.parent} does not exist; create it "
-                            "first")
-    try:  # a folder named *.json, or one we cannot write to, fails now, not after the run
-        return check_output_path(path, force=True)
-    except EventkitError as e:
-        raise EventkitError(f"--save {name}: {e}") from e
 
 
 def _add_executor_flags(p) -> None:
@@ -259,22 +247,44 @@ def _add_executor_flags(p) -> None:
                    help="skip recordings whose complete output already exists")
 
 
+def _add_stage_flag(p, default: str) -> None:
+    from eventkit.perception.stage import REPLAY_STAGES
+
+    p.add_argument("--stage", default=default, choices=REPLAY_STAGES,
+                   help=f"last stage to run; earlier stages run too (default: {default})")
+
+
+def _detector_help() -> str:
+    from eventkit.perception.stage import installed_detectors
+
+    installed = ", ".join(sorted(installed_detectors())) or "none"
+    return ("the detector: snn (the spiking network, default), opencv (HoughLines on event "
+            "frames), MODULE:NAME (a plugin, docs/benchmark.md) or an installed "
+            f"eventkit.detectors entry point (installed: {installed}); its parameters: "
+            "--set detector.KEY=VALUE")
+
+
+def _add_detector_flag(p, *, many: bool = False) -> None:
+    if many:
+        p.add_argument("--detector", dest="detectors", action="append", default=[],
+                       metavar="NAME", help=_detector_help() + "; repeat to compare")
+    else:
+        p.add_argument("--detector", metavar="NAME", help=_detector_help())
+
+
 def _add_replay(sub) -> None:
     p = sub.add_parser("replay", help="run recordings through the perception stages",
                        description="Replay recordings (or any importable file) through the "
                        "perception stages and write <name>.replay.h5; with ground truth, "
                        "measure each stage (docs/metrics.md).")
     p.add_argument("files", nargs="+", metavar="FILE", help="recordings or importable files")
-    p.add_argument("--stage", default="pole",
-                   choices=("snn", "pole", "depth", "headmotion", "control", "all"),
-                   help="last stage to run; earlier stages run too (default: pole)")
+    _add_stage_flag(p, "pole")
     p.add_argument("--out", help="output .h5 (one input) or folder for <name>.replay.h5 "
                    "(default: beside each input)")
     p.add_argument("--metrics", metavar="TABLE", help="write the metrics table (.csv or .json)")
     p.add_argument("--rrd", metavar="OUT.rrd", help="write a rerun timeline (one input)")
     p.add_argument("--slot-ms", type=float, help="pole time slot, ms (default 50)")
-    p.add_argument("--detector", choices=("snn", "opencv"),
-                   help="line detector: the spiking network (default) or OpenCV's HoughLines")
+    _add_detector_flag(p)
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a parameter, e.g. snn.threshold=30 or pole.method=paper")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
@@ -293,12 +303,21 @@ def _early_sets(args) -> list[str]:
 
 
 def _print_table(table) -> None:
+    """Print a table of rows (pandas) without its empty columns, then what it wrote."""
     columns = [c for c in table.columns if c != "output"]
-    print(table[columns].to_string(index=False))
+    print(table[columns].dropna(axis=1, how="all").to_string(index=False))
     if "output" in table:
         for _, row in table.iterrows():
             if row.get("status") == "ok":
                 print(f"wrote {row['output']}")
+
+
+def _write_metrics(table, path: str | None) -> None:
+    if path:
+        from pipelines.metrics import write_table
+
+        write_table(table, path)
+        print(f"wrote {path}")
 
 
 def _report_failures(table) -> int:
@@ -323,11 +342,7 @@ def _cmd_replay(args) -> int:
     if len(table) == 1 and table["status"].iloc[0] == "failed":
         _fail(table["error"].iloc[0])  # one input: its error is the command's error
     _print_table(table)
-    if args.metrics:
-        from pipelines.metrics import write_table
-
-        write_table(table, args.metrics)
-        print(f"wrote {args.metrics}")
+    _write_metrics(table, args.metrics)
     if args.rrd:
         from pipelines.replay import output_path
         from pipelines.rrd import write_rrd
@@ -343,8 +358,7 @@ def _add_sweep(sub) -> None:
     p.add_argument("folder", metavar="DIR", help="folder of recordings (*.h5)")
     p.add_argument("--set", dest="grid", action="append", default=[], metavar="KEY=V1,V2",
                    help="a grid axis, e.g. snn.threshold=30,40,50 (repeatable)")
-    p.add_argument("--stage", default="control",
-                   choices=("snn", "pole", "depth", "headmotion", "control", "all"))
+    _add_stage_flag(p, "control")
     p.add_argument("--out", help="output folder (default DIR/sweep)")
     p.add_argument("--metrics", metavar="TABLE", help="write the table (.csv or .json)")
     _add_executor_flags(p)
@@ -360,15 +374,11 @@ def _cmd_sweep(args) -> int:
                   executor=args.executor, workers=args.workers, scheduler=args.scheduler,
                   resume=args.resume)
     _print_table(table)
-    if args.metrics:
-        from pipelines.metrics import write_table
-
-        write_table(table, args.metrics)
-        print(f"wrote {args.metrics}")
+    _write_metrics(table, args.metrics)
     best = best_per_metric(table, list(parse_grid(args.grid)[0]))
     if len(best):
         print("best parameter set per metric:")
-        print(best.to_string(index=False))
+        _print_table(best)
     return _report_failures(table)
 
 
@@ -415,17 +425,29 @@ def _add_dataset(sub) -> None:
     dsub = p.add_subparsers(dest="action", metavar="ACTION", parser_class=_Parser)
     dsub.required = True
     b = dsub.add_parser("build", help="record a suite (complete files are skipped)")
-    b.add_argument("name", help="suite name: paper or random-20 (datasets/suites.json)")
+    b.add_argument("name", help="a suite of datasets/suites.json: paper, random-20, "
+                   "clutter-20, ...")
     b.add_argument("--out", required=True, help="folder for the recordings")
     b.add_argument("--force", action="store_true", help="record complete files again")
     b.add_argument("--dvs", default="clean", choices=("clean", "realistic"),
                    help="DVS emulator preset (default clean)")
+    _add_detector_flag(b)
+    b.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a recorder parameter, as in eventkit record")
+    _add_executor_flags(b)
     b.set_defaults(func=_cmd_dataset_build)
-    e = dsub.add_parser("eval", help="replay a folder of recordings and print its metrics")
+    e = dsub.add_parser("eval", help="score detectors on a folder of recordings",
+                        description="Replay a folder of recordings through each --detector "
+                        "(or, with --closed-loop, record its scenes again with each one "
+                        "steering) and print their metrics and a leaderboard.")
     e.add_argument("folder", metavar="DIR")
     e.add_argument("--metrics", metavar="TABLE", help="write the table (.csv or .json)")
-    e.add_argument("--stage", default="all",
-                   choices=("snn", "pole", "depth", "headmotion", "control", "all"))
+    _add_stage_flag(e, "all")
+    _add_detector_flag(e, many=True)
+    e.add_argument("--closed-loop", action="store_true",
+                   help="record each recording's scene again with the detector steering "
+                   "(into DIR/closed-loop/<detector>/) and score those runs")
+    e.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
     _add_executor_flags(e)
     e.set_defaults(func=_cmd_dataset_eval)
 
@@ -433,22 +455,34 @@ def _add_dataset(sub) -> None:
 def _cmd_dataset_build(args) -> int:
     from datasets.suites import build_suite
 
-    build_suite(args.name, args.out, force=args.force, dvs=args.dvs)
-    return 0
+    sets = ([f"perception.detector={args.detector}"] if args.detector else []) + args.sets
+    results = build_suite(args.name, args.out, force=args.force, dvs=args.dvs, sets=sets,
+                          executor=args.executor, workers=args.workers,
+                          scheduler=args.scheduler)
+    failed = [r for r in results if not r.ok]
+    for r in failed:
+        print(f"eventkit: error: {r.key}: {r.error}", file=sys.stderr)
+    if failed:
+        print(f"eventkit: {len(failed)} of {len(results)} recordings failed", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def _cmd_dataset_eval(args) -> int:
-    from pipelines.batch import recordings_in, replay_many
+    from datasets.evaluate import evaluate
 
-    table = replay_many([str(p) for p in recordings_in(args.folder)], stage=args.stage,
-                        out=args.folder, executor=args.executor, workers=args.workers,
-                        scheduler=args.scheduler, resume=args.resume, force=True)
-    _print_table(table)
-    if args.metrics:
-        from pipelines.metrics import write_table
+    tables = evaluate(args.folder, args.detectors or [None], stage=args.stage,
+                      closed_loop=args.closed_loop, executor=args.executor,
+                      workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    import pandas as pd
 
-        write_table(table, args.metrics)
-        print(f"wrote {args.metrics}")
+    table = pd.concat(list(tables.values()), ignore_index=True)
+    if len(tables) == 1 and not args.markdown:
+        _print_table(table)
+    else:
+        from pipelines.leaderboard import render
+
+        print(render(tables, markdown=args.markdown))
+    _write_metrics(table, args.metrics)
     return _report_failures(table)
 
 
@@ -474,12 +508,12 @@ Unix tools that die of SIGPIPE."""
 def _sigterm_as_ctrl_c() -> Callable[[], object]:
     """Make SIGTERM stop the command as Ctrl-C does; returns what undoes it.
 
-    Both signals also set :data:`eventkit.h5out.interrupt`, which writers check before a
+    Both signals also set :data:`eventkit.io.publish.interrupt`, which writers check before a
     file gets its final name: Python ignores the ``KeyboardInterrupt`` of a signal that
     arrives while a finaliser or weakref callback runs."""
     if threading.current_thread() is not threading.main_thread():
         return lambda: None  # only the main thread may set handlers
-    from eventkit.h5out import interrupt
+    from eventkit.io.publish import interrupt
 
     pid = os.getpid()
 
@@ -524,7 +558,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         status = args.func(args)
         sys.stdout.flush()  # here, where a broken pipe is handled, not at exit
-        from eventkit.h5out import interrupt
+        from eventkit.io.publish import interrupt
 
         interrupt.check()  # a stop whose KeyboardInterrupt Python swallowed
         return status

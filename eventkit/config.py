@@ -2,7 +2,8 @@
 
 Every stage has a frozen, keyword-only dataclass config. A pipeline's configuration is a
 mapping ``{section: config}`` (``{"snn": SNNConfig(...), "pole": PoleConfig(...)}``); a key
-``snn.threshold`` names the field ``threshold`` of section ``snn``.
+``snn.threshold`` names the field ``threshold`` of section ``snn``. A section that is a plain
+dict (``detector``: a plugin detector's parameters) takes any key.
 """
 
 from __future__ import annotations
@@ -150,6 +151,21 @@ def _nested(current: Any, value: Any) -> Any:
     return dataclasses.replace(current, **value)
 
 
+def _free_value(value: str) -> Any:
+    """A free-form section's value: JSON where it parses (``3``, ``true``, ``[1, 2]``), else
+    the text itself.
+
+    Examples
+    --------
+    >>> _free_value("3"), _free_value("0.5"), _free_value("true"), _free_value("fast")
+    (3, 0.5, True, 'fast')
+    """
+    try:
+        return json.loads(value)
+    except json.JSONDecodeError:
+        return value
+
+
 def field_types(config_cls: type) -> dict[str, Any]:
     """Map each field name of a config dataclass to its resolved type."""
     hints = typing.get_type_hints(config_cls)
@@ -172,6 +188,9 @@ def apply_overrides(configs: Mapping[str, Any], items: Iterable[str]) -> dict[st
             raise ConfigError(
                 f"--set {item}: unknown section {section!r}; known: {', '.join(sorted(out))}"
             )
+        if isinstance(out[section], Mapping):  # free-form: a plugin's own parameters
+            out[section] = {**out[section], name: _free_value(value)}
+            continue
         types = field_types(type(out[section]))
         if name not in types:
             raise ConfigError(
@@ -197,6 +216,9 @@ def from_jsonable(defaults: Mapping[str, Any], stored: Mapping[str, Any]) -> dic
     out = dict(defaults)
     for section, config in defaults.items():
         values = stored.get(section)
+        if isinstance(config, Mapping) and isinstance(values, Mapping):
+            out[section] = dict(values)  # free-form: taken as stored
+            continue
         if not isinstance(values, Mapping) or not dataclasses.is_dataclass(config):
             continue
         known = {f.name for f in dataclasses.fields(config)}

@@ -19,8 +19,9 @@ import pandas as pd
 
 from eventkit.config import parse_set
 from eventkit.errors import ConfigError, EventkitError, printable
-from eventkit.h5out import partial_path
-from eventkit.replayfile import has_group, is_complete
+from eventkit.io.publish import partial_path
+from eventkit.io.replayfile import has_group, is_complete
+from eventkit.io.schema import GROUND_TRUTH
 from pipelines.executors import Task, run_tasks
 from pipelines.replay import output_path, replay_file
 
@@ -47,7 +48,7 @@ def replay_task(path: str, *, stage: str, out: str | None, sets: Sequence[str] =
                 "real_time_factor": result.duration_s / result.seconds
                 if result.seconds > 0 else None}
         row |= {f"rows_{k}": v for k, v in result.rows.items()}
-    if metrics and has_group(src, "ground_truth"):
+    if metrics and has_group(src, GROUND_TRUTH):
         from pipelines.metrics import recording_metrics
 
         row |= {k: v for k, v in recording_metrics(src, target).items() if k != "file"}

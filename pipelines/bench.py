@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from eventkit.benchmarks.io import generated_stream
-from eventkit.recording import RecordingWriter
+from eventkit.io.recording import RecordingWriter
 
 _MEMORY_PROBE = textwrap.dedent("""
     import json, statistics, sys, threading, time

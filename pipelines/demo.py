@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from eventkit.convert import convert
 from eventkit.events import make_events
-from eventkit.info import info
-from eventkit.recording import RecordingWriter
-from eventkit.replayfile import ReplayFile
+from eventkit.io.convert import convert
+from eventkit.io.info import info
+from eventkit.io.recording import RecordingWriter
+from eventkit.io.replayfile import ReplayFile
 from eventkit.synthetic import pole_pair
 from pipelines.metrics import recording_metrics
 from pipelines.pole_metrics import is_good

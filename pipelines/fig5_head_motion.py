@@ -1,10 +1,11 @@
 """Figure 5 of the paper (``fig5_head_motion.png``): the head's lateral swing and its spectrum.
 
 The head's lateral trajectory while going straight (:func:`read_head_trajectory`), the
-sinusoid reconstructed by :func:`eventkit.headmotion.analyse_head_motion`, and its amplitude
-spectrum (:func:`eventkit.headmotion.amplitude_spectrum`) with the dominant peak marked,
+sinusoid reconstructed by :func:`eventkit.perception.headmotion.analyse_head_motion`, and its
+amplitude
+spectrum (:func:`eventkit.perception.headmotion.amplitude_spectrum`) with the dominant peak marked,
 compared with the paper's 0.112 m at 0.319 Hz (Sect. 6). Lateral positions are m, + to the
-right of the direction of travel (:func:`eventkit.headmotion.lateral_line`).
+right of the direction of travel (:func:`eventkit.perception.headmotion.lateral_line`).
 """
 
 from __future__ import annotations
@@ -15,14 +16,24 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from eventkit.errors import EventkitError
-from eventkit.headmotion import HeadMotion, amplitude_spectrum, analyse_head_motion, lateral_line
-from eventkit.replayfile import read_dataset
+from eventkit.io.replayfile import read_dataset
+from eventkit.io.schema import GROUND_TRUTH, HEADMOTION, ROBOT, h5path, online, rooted
+from eventkit.perception.headmotion import (
+    HeadMotion,
+    amplitude_spectrum,
+    analyse_head_motion,
+    lateral_line,
+)
 from pipelines.fig_common import Missing, new_figure, xy_columns
 
 PAPER_HEAD_AMPLITUDE_M = 0.112
 """The paper's head-swing amplitude, m (Sect. 6, Fig. 5)."""
 PAPER_HEAD_FREQUENCY_HZ = 0.319
 """The paper's head-swing frequency, Hz (Sect. 6, Fig. 5)."""
+
+CALIBRATION = online(HEADMOTION)
+"""The recording's straight calibration crawl (datasets ``t``, ``lateral``; attributes
+``frequency_hz``, ``amplitude_m``), the source Figure 5 prefers."""
 
 MIN_STRAIGHT_S = 10.0
 """Shortest stretch of ``/robot/command == 0`` used for Figure 5 from ground truth, s (about
@@ -62,7 +73,7 @@ def read_head_trajectory(rec_h5) -> HeadTrajectory:
     Preferred: the straight calibration crawl stored in ``/online/headmotion`` (datasets
     ``t``, ``lateral``; attrs ``frequency_hz``, ``amplitude_m``), the trajectory the
     controller's Eq. 5 model was fitted to. Otherwise ``/ground_truth/camera_pos`` across the
-    mean path (:func:`eventkit.headmotion.lateral_line`), over the longest stretch of at
+    mean path (:func:`eventkit.perception.headmotion.lateral_line`), over the longest stretch of at
     least :data:`MIN_STRAIGHT_S` with ``/robot/command == 0``, else over the whole run.
 
     Raises
@@ -70,15 +81,15 @@ def read_head_trajectory(rec_h5) -> HeadTrajectory:
     Missing
         Neither source is in the file.
     """
-    t = read_dataset(rec_h5, "online/headmotion/t")
-    lat = read_dataset(rec_h5, "online/headmotion/lateral")
+    t = read_dataset(rec_h5, h5path(CALIBRATION, "t"))
+    lat = read_dataset(rec_h5, h5path(CALIBRATION, "lateral"))
     if t is not None and lat is not None and len(t) >= 8 and len(t) == len(lat):
-        attrs = rec_h5["online/headmotion"].attrs
+        attrs = rec_h5[CALIBRATION].attrs
         f = attrs.get("frequency_hz")
         a = attrs.get("amplitude_m")
         return HeadTrajectory(
             t_us=t.astype(np.int64), lateral_m=lat.astype(np.float64),
-            source="/online/headmotion: the straight calibration crawl",
+            source=f"{rooted(CALIBRATION)}: the straight calibration crawl",
             stored_frequency_hz=None if f is None else float(f),
             stored_amplitude_m=None if a is None else float(a))
     traj = read_ground_truth_lateral(rec_h5, straight=True)
@@ -95,13 +106,15 @@ def read_ground_truth_lateral(rec_h5, *, straight: bool = True) -> HeadTrajector
     ``/robot/command == 0`` when there is one; else (or without ``straight``) the whole run.
     ``None`` when the file has no (moving) ground-truth camera position.
     """
-    gt_t, xy = read_dataset(rec_h5, "ground_truth/t"), xy_columns(rec_h5, "ground_truth/camera_pos")
+    camera = h5path(GROUND_TRUTH, "camera_pos")
+    gt_t, xy = read_dataset(rec_h5, h5path(GROUND_TRUTH, "t")), xy_columns(rec_h5, camera)
     if gt_t is None or xy is None or min(len(gt_t), len(xy)) < 8:
         return None
     n = min(len(gt_t), len(xy))
     gt_t, xy = gt_t[:n].astype(np.int64), xy[:n]
     what = "the whole run, turns included"
-    rt, rc = read_dataset(rec_h5, "robot/t"), read_dataset(rec_h5, "robot/command")
+    rt = read_dataset(rec_h5, h5path(ROBOT, "t"))
+    rc = read_dataset(rec_h5, h5path(ROBOT, "command"))
     if straight and rt is not None and rc is not None and len(rt) and len(rt) == len(rc):
         k = np.clip(np.searchsorted(rt, gt_t, side="right") - 1, 0, len(rc) - 1)
         a, b = _longest_run(rc[k] == 0)
@@ -111,7 +124,7 @@ def read_ground_truth_lateral(rec_h5, *, straight: bool = True) -> HeadTrajector
     if np.linalg.norm(xy[-1] - xy[0]) < 1e-6:
         return None
     return HeadTrajectory(t_us=gt_t, lateral_m=lateral_line(gt_t, xy),
-                          source=f"/ground_truth/camera_pos, {what}")
+                          source=f"{rooted(camera)}, {what}")
 
 
 def plot_head_motion(traj: HeadTrajectory, motion: HeadMotion,
@@ -119,7 +132,8 @@ def plot_head_motion(traj: HeadTrajectory, motion: HeadMotion,
                      tracking_motion: HeadMotion | None = None) -> Figure:
     """Figure 5: trajectory with the reconstructed sinusoid (top), amplitude spectrum (bottom).
 
-    ``motion`` is :func:`eventkit.headmotion.analyse_head_motion` of ``traj``. ``tracking``
+    ``motion`` is :func:`eventkit.perception.headmotion.analyse_head_motion` of ``traj``.
+    ``tracking``
     (with its analysis ``tracking_motion``), when given, is a second trajectory whose spectrum
     is drawn in grey for comparison (the tracking run's own ground truth).
     """
@@ -131,7 +145,7 @@ def plot_head_motion(traj: HeadTrajectory, motion: HeadMotion,
              label=f"reconstructed: {motion.amplitude_m:.3f} m · "
                    f"sin(2π·{motion.frequency_hz:.3f} Hz·t + φ)")
     top.axhline(0, color="0.6", lw=0.6)
-    calibration = traj.source.startswith("/online/headmotion")
+    calibration = traj.source.startswith(rooted(CALIBRATION))
     top.set(xlabel="time in the calibration crawl (s)" if calibration else "time (s)",
             ylabel="lateral offset (m, + right)",
             title=f"Head's lateral trajectory while going straight\n({traj.source})")
@@ -185,7 +199,7 @@ def figure(rec_h5, replay_h5=None) -> tuple[Figure, dict]:
     except EventkitError as e:
         raise Missing(f"head-motion analysis failed on {traj.source}: {e}") from e
     tracking = tracking_motion = None
-    if traj.source.startswith("/online/headmotion"):
+    if traj.source.startswith(rooted(CALIBRATION)):
         tracking = read_ground_truth_lateral(rec_h5, straight=False)
         try:
             tracking_motion = None if tracking is None else analyse_head_motion(

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from matplotlib.figure import Figure
 
-from eventkit.replayfile import first_group, read_dataset
+from eventkit.io.replayfile import first_group, read_dataset
+from eventkit.io.schema import DEPTH, GROUND_TRUTH, POLE, h5path, online, rooted
 from pipelines.fig_common import Missing, empty, new_figure
 
 
@@ -98,29 +99,28 @@ def read_width_distance(rec_h5, replay_h5=None) -> WidthDistance:
     Missing
         No detections and no ground-truth widths.
     """
-    det, det_source = first_group([(replay_h5, "pole"), (rec_h5, "online/pole")],
-                                   ("t", "width"))
-    depth, depth_source = first_group([(replay_h5, "depth"), (rec_h5, "online/depth")],
+    det, det_source = first_group([(replay_h5, POLE), (rec_h5, online(POLE))], ("t", "width"))
+    depth, depth_source = first_group([(replay_h5, DEPTH), (rec_h5, online(DEPTH))],
                                        ("t", "distance"))
-    gt, _ = first_group([(rec_h5, "ground_truth")], ("t", "pole_width_px"))
+    gt, _ = first_group([(rec_h5, GROUND_TRUTH)], ("t", "pole_width_px"))
     if not len(det.get("t", ())) and not len(gt.get("t", ())):
         raise Missing("no pole widths: no detections in /pole/width of a replay or in "
                        "/online/pole/width, and no /ground_truth/pole_width_px (replay the "
                        "recording with --stage pole or later and pass the replay)")
     if depth:
-        robust = read_dataset(replay_h5 if depth_source == "/depth" else rec_h5,
-                       f"{depth_source[1:]}/distance_robust")
+        robust = read_dataset(replay_h5 if depth_source == rooted(DEPTH) else rec_h5,
+                              h5path(depth_source[1:], "distance_robust"))
         n = len(depth["t"])
         depth["distance_robust"] = (robust[:n] if robust is not None and len(robust) >= n
                                     else np.full(n, np.nan))
     gt_t = gt.get("t", empty(np.int64))
-    gt_d = read_dataset(rec_h5, "ground_truth/pole_depth")
+    gt_d = read_dataset(rec_h5, h5path(GROUND_TRUTH, "pole_depth"))
     if gt_d is None or len(gt_d) < len(gt_t):
         gt_d = np.full(len(gt_t), np.nan)
     return WidthDistance(
         det_t_us=det.get("t", empty(np.int64)).astype(np.int64),
-        det_width_px=det.get("width", empty(np.float32)), det_source=f"{det_source}/width"
-        if det else "",
+        det_width_px=det.get("width", empty(np.float32)),
+        det_source=h5path(det_source, "width") if det else "",
         depth_t_us=depth.get("t", empty(np.int64)).astype(np.int64),
         depth_paper_m=depth.get("distance", empty(np.float64)).astype(np.float64),
         depth_robust_m=depth.get("distance_robust", empty(np.float64)).astype(np.float64),
@@ -215,5 +215,6 @@ def figure(rec_h5, replay_h5=None) -> tuple[Figure, dict]:
     data = read_width_distance(rec_h5, replay_h5)
     return plot_width_distance(data), {
         "widths": data.det_source, "depth": data.depth_source,
-        "ground_truth": "/ground_truth/pole_width_px, /ground_truth/pole_depth"
+        "ground_truth": ", ".join(rooted(h5path(GROUND_TRUTH, name))
+                                  for name in ("pole_width_px", "pole_depth"))
         if data.gt_t_us.size else ""}

@@ -3,7 +3,7 @@
 The control signal (−1 left, 0 straight, +1 right) over time, online and replayed
 (:func:`command_steps`), and the head module's trajectory in the floor plane with the snake
 at the start and end, the target pole and any look-alike poles (:func:`read_control`; the
-poles from the recording's ``/scene``, parsed by :class:`eventkit.scene.Scene`, drawn where
+poles from the recording's ``/scene``, parsed by :class:`eventkit.scene.model.Scene`, drawn where
 they are at the end of the recording, with their paths if they move).
 """
 
@@ -16,8 +16,18 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from eventkit.replayfile import first_group, read_dataset
-from eventkit.scene import Scene
+from eventkit.io.replayfile import first_group, read_dataset
+from eventkit.io.schema import (
+    CONTROL,
+    GROUND_TRUTH,
+    ROBOT,
+    SCENE,
+    SCENE_ATTR,
+    h5path,
+    online,
+    rooted,
+)
+from eventkit.scene.model import Scene
 from pipelines.fig_common import FigureSkippedWarning, Missing, empty, new_figure, xy_columns
 
 
@@ -78,7 +88,7 @@ class ControlTrack:
     """(16, 2) float32: the modules' x, y at the last ground-truth sample (or empty)."""
     pole_xy: tuple[float, float] | None
     """The target pole's axis at the end (``t_end_us``), m (from the ``/scene`` JSON; a
-    moving pole placed with :meth:`eventkit.scene.Pole.at`)."""
+    moving pole placed with :meth:`eventkit.scene.model.Pole.at`)."""
     pole_radius_m: float | None
     """Its radius, m."""
     pole_start_xy: tuple[float, float] | None = None
@@ -98,11 +108,12 @@ def read_control(rec_h5, replay_h5=None) -> ControlTrack:
         No decisions (``/online/control/command``, replay ``/control/command``) and no
         ``/ground_truth/camera_pos``.
     """
-    online, _ = first_group([(rec_h5, "online/control")], ("t", "command"))
-    replay, _ = first_group([(replay_h5, "control")], ("t", "command"))
-    on_t, on_c = online.get("t", empty(np.int64)), online.get("command", empty(np.int8))
+    decided, _ = first_group([(rec_h5, online(CONTROL))], ("t", "command"))
+    replay, _ = first_group([(replay_h5, CONTROL)], ("t", "command"))
+    on_t, on_c = decided.get("t", empty(np.int64)), decided.get("command", empty(np.int8))
     re_t, re_c = replay.get("t", empty(np.int64)), replay.get("command", empty(np.int8))
-    gt_t, xy = read_dataset(rec_h5, "ground_truth/t"), xy_columns(rec_h5, "ground_truth/camera_pos")
+    gt_t = read_dataset(rec_h5, h5path(GROUND_TRUTH, "t"))
+    xy = xy_columns(rec_h5, h5path(GROUND_TRUTH, "camera_pos"))
     if gt_t is None or xy is None:
         gt_t, xy = empty(np.int64), np.empty((0, 2))
     n = min(len(gt_t), len(xy))
@@ -110,19 +121,19 @@ def read_control(rec_h5, replay_h5=None) -> ControlTrack:
     if len(on_c) == 0 and len(re_c) == 0 and len(xy) == 0:
         raise Missing("no control signals (/online/control/command, /control/command in a "
                        "replay at --stage control) and no /ground_truth/camera_pos")
-    body = read_dataset(rec_h5, "ground_truth/body_pos", ndim=3)
+    body = read_dataset(rec_h5, h5path(GROUND_TRUTH, "body_pos"), ndim=3)
     if body is not None and len(body) and body.shape[2] >= 2:
         b0, b1 = body[0, :, :2], body[min(len(body), max(len(gt_t), 1)) - 1, :, :2]
     else:
         b0 = b1 = np.empty((0, 2), np.float32)
-    rc = read_dataset(rec_h5, "robot/command")
+    rc = read_dataset(rec_h5, h5path(ROBOT, "command"))
     initial = int(rc[0]) if rc is not None and len(rc) else 0
-    ends = [int(a[-1]) for a in (gt_t, read_dataset(rec_h5, "robot/t"), on_t, re_t)
+    ends = [int(a[-1]) for a in (gt_t, read_dataset(rec_h5, h5path(ROBOT, "t")), on_t, re_t)
             if a is not None and len(a)]
     t_end_s = (max(ends) if ends else 0) * 1e-6
     pole_xy = start_xy = radius = None
     lookalikes = ()
-    scene = rec_h5["scene"].attrs.get("scene") if "scene" in rec_h5 else None
+    scene = rec_h5[SCENE].attrs.get(SCENE_ATTR) if SCENE in rec_h5 else None
     if scene is not None:
         try:
             parsed = Scene.from_json(scene if isinstance(scene, str) else scene.decode())
@@ -239,7 +250,7 @@ def figure(rec_h5, replay_h5=None) -> tuple[Figure, dict]:
     """Figure 8 and the data it was drawn from."""
     track = read_control(rec_h5, replay_h5)
     return plot_control(track), {
-        "online": "/online/control" if track.online_command.size else "",
-        "replay": "/control" if track.replay_command.size else "",
-        "trajectory": "/ground_truth/camera_pos" if len(track.traj_xy) else "",
-        "pole": "/scene" if track.pole_xy is not None else ""}
+        "online": rooted(online(CONTROL)) if track.online_command.size else "",
+        "replay": rooted(CONTROL) if track.replay_command.size else "",
+        "trajectory": rooted(h5path(GROUND_TRUTH, "camera_pos")) if len(track.traj_xy) else "",
+        "pole": rooted(SCENE) if track.pole_xy is not None else ""}

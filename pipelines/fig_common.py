@@ -10,7 +10,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from eventkit.replayfile import read_dataset
+from eventkit.io.replayfile import read_dataset
 
 DPI = 150
 """Resolution of the PNGs, dots per inch."""

@@ -22,7 +22,7 @@ Notes
 -----
 Times in the data are integer µs relative to the recording's ``t_offset`` (as in
 ``/events/t``); the plots show seconds. Lateral positions are m, + to the right of the
-direction of travel (:func:`eventkit.headmotion.lateral_line`).
+direction of travel (:func:`eventkit.perception.headmotion.lateral_line`).
 
 Examples
 --------
@@ -46,10 +46,10 @@ from matplotlib.figure import Figure
 
 from eventkit._version import __version__
 from eventkit.errors import EventkitError
-from eventkit.h5out import written_atomically
-from eventkit.headmotion import amplitude_spectrum
-from eventkit.recording import Recording
-from eventkit.replayfile import open_replay
+from eventkit.io.publish import written_atomically
+from eventkit.io.recording import Recording
+from eventkit.io.replayfile import open_replay
+from eventkit.perception.headmotion import amplitude_spectrum
 from pipelines import fig5_head_motion, fig7_width_distance, fig8_control
 from pipelines.fig5_head_motion import (
     MIN_STRAIGHT_S,

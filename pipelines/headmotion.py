@@ -5,8 +5,9 @@ fits Eq. 5, ``y = a·sin θ_head + b``, for the controller's camera offset. In t
 "the trajectory can be extracted directly": this stage takes the DVS optical centre from
 ``/ground_truth/camera_pos``, measures its signed distance from the mean path (``y``, m,
 + = right of the direction of travel), analyses it with
-:func:`eventkit.headmotion.analyse_head_motion` (frequency, amplitude, reconstruction) and fits
-``(a, b)`` with :func:`eventkit.headmotion.fit_camera_offset_model` against
+:func:`eventkit.perception.headmotion.analyse_head_motion` (frequency, amplitude, reconstruction)
+and fits
+``(a, b)`` with :func:`eventkit.perception.headmotion.fit_camera_offset_model` against
 ``/robot/head_angle``. :func:`headmotion_group` returns the attributes and datasets of the
 replay file's ``/headmotion`` group (docs/format.md).
 
@@ -27,9 +28,9 @@ The mean path (``mean_path`` attribute) is the centred moving average of the cam
 harmonic of it, and follows a curved path) when the analysed span holds at least
 :data:`MIN_PERIODS_MOVING_AVERAGE` periods; half a period is lost at each end. Shorter spans
 use the least-squares straight line, oriented from the first to the last position, as the
-calibration does (``line``). Both mean paths are :mod:`eventkit.headmotion`'s
-(:func:`~eventkit.headmotion.lateral_moving_average`,
-:func:`~eventkit.headmotion.lateral_line`).
+calibration does (``line``). Both mean paths are :mod:`eventkit.perception.headmotion`'s
+(:func:`~eventkit.perception.headmotion.lateral_moving_average`,
+:func:`~eventkit.perception.headmotion.lateral_line`).
 """
 
 from __future__ import annotations
@@ -41,20 +42,17 @@ from typing import Any
 import numpy as np
 
 from eventkit.errors import EventkitError
-from eventkit.headmotion import (  # noqa: F401  (lateral_*: re-exported, their old home)
+from eventkit.io.recording import Recording
+from eventkit.io.schema import GROUND_TRUTH, ROBOT, h5path
+from eventkit.perception.headmotion import (
     analyse_head_motion,
     fit_camera_offset_model,
     lateral_line,
     lateral_moving_average,
 )
-from eventkit.recording import Recording
 
 MIN_PERIODS_MOVING_AVERAGE = 3.0
 """A span of at least this many gait periods uses the moving-average mean path."""
-
-GROUP = "headmotion"
-"""Name of the replay group (``/headmotion``) this stage fills."""
-
 
 def gait_frequency_hz(config: dict[str, Any]) -> float:
     """The CPG's lateral frequency, Hz, from a recording's ``config`` (``sim.cpg``); NaN if
@@ -81,8 +79,9 @@ def straight_segments(t_us, command) -> list[tuple[int, int]]:
     return [(int(t[a]), int(t[b])) for a, b in zip(starts, stops, strict=True)]
 
 
-def _require(rec: Recording, names: list[str], why: str) -> None:
-    missing = [n for n in names if n not in rec.h5]
+def _require(rec: Recording, group: str, names: tuple[str, ...], why: str):
+    """The recording's ``group``, which must hold the datasets ``names``."""
+    missing = [h5path(group, n) for n in names if h5path(group, n) not in rec.h5]
     if missing:
         raise EventkitError(
             f"{rec.path}: headmotion needs /{missing[0]} ({why}); "
@@ -90,6 +89,7 @@ def _require(rec: Recording, names: list[str], why: str) -> None:
             "is measured on the simulator's ground-truth camera trajectory, so only simulated "
             "recordings (eventkit record) have it; leave the headmotion stage out for this file"
         )
+    return rec.h5[group]
 
 
 def headmotion_group(rec: Recording, *, straight_only: bool = True,
@@ -140,16 +140,14 @@ def headmotion_group(rec: Recording, *, straight_only: bool = True,
         too few samples to analyse.
     """
     where = str(rec.path)
-    _require(rec, ["ground_truth/t", "ground_truth/camera_pos"],
-             "the camera's true trajectory")
-    _require(rec, ["robot/t", "robot/head_angle", "robot/command"],
-             "the robot's head angle and commands")
-    h5 = rec.h5
-    t_gt = h5["ground_truth/t"][()].astype(np.int64)
-    xy = h5["ground_truth/camera_pos"][()][:, :2].astype(np.float64)
-    t_rb = h5["robot/t"][()].astype(np.int64)
-    angle = h5["robot/head_angle"][()].astype(np.float64)
-    command = h5["robot/command"][()]
+    truth = _require(rec, GROUND_TRUTH, ("t", "camera_pos"), "the camera's true trajectory")
+    robot = _require(rec, ROBOT, ("t", "head_angle", "command"),
+                     "the robot's head angle and commands")
+    t_gt = truth["t"][()].astype(np.int64)
+    xy = truth["camera_pos"][()][:, :2].astype(np.float64)
+    t_rb = robot["t"][()].astype(np.int64)
+    angle = robot["head_angle"][()].astype(np.float64)
+    command = robot["command"][()]
     n = min(t_gt.size, xy.shape[0])  # an interrupted file may hold a row more in one column
     t_gt, xy = t_gt[:n], xy[:n]
     m = min(t_rb.size, angle.size, command.size)

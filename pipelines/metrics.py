@@ -28,10 +28,11 @@ import numpy as np
 import pandas as pd
 
 from eventkit.errors import CorruptFileError, EventkitError, printable
-from eventkit.h5out import written_atomically
-from eventkit.recording import Recording
-from eventkit.replayfile import ReplayFile, group_columns, plain
-from pipelines.headmotion import GROUP as HEADMOTION_GROUP
+from eventkit.io import h5in
+from eventkit.io.publish import written_atomically
+from eventkit.io.recording import Recording
+from eventkit.io.replayfile import ReplayFile, group_columns, plain
+from eventkit.io.schema import CONTROL, DEPTH, GROUND_TRUTH, HEADMOTION, POLE, SCENE, h5path, online
 from pipelines.headmotion import gait_frequency_hz, headmotion_group
 from pipelines.pole_metrics import (  # noqa: F401  (re-exported: the metrics' one namespace)
     MIN_WIDTH_IN_VIEW_PX,
@@ -55,6 +56,9 @@ TABLE_FORMATS = (".csv", ".json")
 """File name extensions :func:`write_table` writes."""
 
 NAN = math.nan
+
+_EVALUATED = (POLE, DEPTH, CONTROL)
+"""The groups the row evaluates, read from the replay or from the recording's ``/online``."""
 
 
 # --- plain-array metrics ------------------------------------------------------------------
@@ -241,15 +245,14 @@ def _read_replay(replay_path: Path, recording_path: Path):
             raise EventkitError(
                 f"{replay_path}: is the replay of {made_from}, not of "
                 f"{recording_path.name}; pass the matching pair")
-        groups = {g: replay.columns(g) for g in ("pole", "depth", "control")}
+        groups = {g: replay.columns(g) for g in _EVALUATED}
         try:
             config = replay.config
         except CorruptFileError:
             config = {}
         hm = None
-        if HEADMOTION_GROUP in replay:
-            hm = (replay.group_attrs(HEADMOTION_GROUP) or {},
-                  replay.columns(HEADMOTION_GROUP) or {})
+        if HEADMOTION in replay:
+            hm = (replay.group_attrs(HEADMOTION) or {}, replay.columns(HEADMOTION) or {})
     return groups, config, hm
 
 
@@ -282,24 +285,25 @@ def _headmotion(rec: Recording, stored):
 def _read_inputs(recording_path: Path, replay_path: Path | None) -> _Inputs:
     with Recording(recording_path) as rec:
         h5 = rec.h5
-        if "ground_truth/t" not in h5:
+        if h5path(GROUND_TRUTH, "t") not in h5:
             raise EventkitError(
                 f"{recording_path}: metrics need /ground_truth (a simulated recording from "
                 f"eventkit record); this file has none (source={rec.meta.source!r})")
-        online = {g: group_columns(h5, f"online/{g}") for g in ("pole", "depth", "control")}
+        online_rows = {g: group_columns(h5, online(g)) for g in _EVALUATED}
         rec_config = dict(rec.config)
         stored = None
         if replay_path is not None:
             groups, config, stored = _read_replay(replay_path, recording_path)
         else:
-            groups, config = online, rec_config
+            groups, config = online_rows, rec_config
+        calibration = h5.get(online(HEADMOTION))
         return _Inputs(
-            truth=group_columns(h5, "ground_truth"), rec_config=rec_config,
+            truth=group_columns(h5, GROUND_TRUTH), rec_config=rec_config,
             attrs={k: plain(v) for k, v in h5.attrs.items()},
-            scene=str(plain(h5["scene"].attrs.get("name", ""))) if "scene" in h5 else "",
-            online=online,
-            calibration=({k: plain(v) for k, v in h5["online/headmotion"].attrs.items()}
-                         if "online/headmotion" in h5 else {}),
+            scene=str(plain(h5[SCENE].attrs.get("name", ""))) if SCENE in h5 else "",
+            online=online_rows,
+            calibration=({k: plain(v) for k, v in calibration.attrs.items()}
+                         if calibration is not None else {}),
             width=rec.width, evaluated="online" if replay_path is None else "replay",
             groups=groups, config=config, headmotion=_headmotion(rec, stored))
 
@@ -325,6 +329,23 @@ def _identity(inp: _Inputs, recording_path: Path, replay_path: Path | None) -> d
     }
 
 
+def _detector_columns(path: Path, spec: str) -> dict[str, Any]:
+    """Who made the poles: the ``detector`` attribute the replay (or the closed loop) wrote,
+    as columns; files without it name a built-in detector by its spec alone."""
+    with h5in.open_h5(path) as h5:
+        text = h5.attrs.get("detector")
+    try:
+        found = json.loads(plain(text)) if text is not None else {}
+    except (TypeError, ValueError):
+        found = {}
+    builtin = {"snn": ("eventkit.perception.snn", "HoughSNN"),
+               "opencv": ("eventkit.perception.framehough", "FrameHough")}.get(spec, ("", ""))
+    return {"detector_module": str(found.get("module", builtin[0])),
+            "detector_class": str(found.get("name", builtin[1])),
+            "detector_version": str(found.get("version", "")),
+            "detector_params": json.dumps(found.get("params", {}), sort_keys=True)}
+
+
 def _pole_row(inp: _Inputs) -> dict[str, Any]:
     """Pole detection against the true width and column (docs/metrics.md, "Pole")."""
     gt, width = inp.truth, inp.width
@@ -333,7 +354,7 @@ def _pole_row(inp: _Inputs) -> dict[str, Any]:
     if slot_ms is None:
         slot_ms = _get(inp.rec_config, "pole", "slot_ms", DEFAULT_SLOT_MS)
     slot_us = int(round(float(slot_ms) * 1000))
-    poles = inp.groups.get("pole")
+    poles = inp.groups.get(POLE)
     if poles is None:  # a replay that stopped at the snn stage
         poles = {"t": np.empty(0, np.int64), "width": np.empty(0), "offset": np.empty(0)}
     det = pole_detection(poles["t"], slot_us, t_gt, gt["pole_width_px"], gt["pole_offset_px"],
@@ -343,7 +364,7 @@ def _pole_row(inp: _Inputs) -> dict[str, Any]:
     row: dict[str, Any] = {"pole_slot_ms": float(slot_ms)}
     row.update({f"pole_{k}": v for k, v in good.items()})
     row.update({f"pole_{k}": v for k, v in det.items()})
-    if inp.groups.get("pole") is None:
+    if inp.groups.get(POLE) is None:
         row["pole_any_detection_rate"] = row["pole_good_rate"] = NAN
     row.update(pole_errors(poles["t"], poles["width"], poles["offset"], t_gt,
                            gt["pole_width_px"], gt["pole_offset_px"], sensor_width=width))
@@ -353,7 +374,7 @@ def _pole_row(inp: _Inputs) -> dict[str, Any]:
 def _depth_row(inp: _Inputs) -> dict[str, Any]:
     """Both depth estimators against the true depth, overall, over the approach and per
     true-depth bin (docs/metrics.md, "Depth")."""
-    depth, t_gt, truth = inp.groups.get("depth"), inp.truth["t"], inp.truth["pole_depth"]
+    depth, t_gt, truth = inp.groups.get(DEPTH), inp.truth["t"], inp.truth["pole_depth"]
     scopes = [("", None), ("_approach", APPROACH_M)] + [
         (f"_{lo:g}_{hi:g}m", (lo, hi)) for lo, hi in DEPTH_BINS_M]
     row: dict[str, Any] = {}
@@ -398,7 +419,7 @@ def _headmotion_row(inp: _Inputs) -> dict[str, Any]:
 def _control_row(inp: _Inputs) -> dict[str, Any]:
     """The decisions: how many, how often they switch, and (replay) agreement with the
     online ones (docs/metrics.md, "Control")."""
-    mine, theirs = inp.groups.get("control"), inp.online.get("control")
+    mine, theirs = inp.groups.get(CONTROL), inp.online.get(CONTROL)
     row: dict[str, Any] = {
         "control_n": int(mine["t"].size) if mine is not None else 0,
         "control_n_online": int(theirs["t"].size) if theirs is not None else 0,
@@ -443,6 +464,9 @@ def recording_metrics(recording_path: str | os.PathLike,
     replay_path = None if replay_path is None else Path(replay_path)
     inp = _read_inputs(recording_path, replay_path)
     row = _identity(inp, recording_path, replay_path)
+    row |= _detector_columns(replay_path or recording_path, row["detector"])
+    if row["detector_module"] and not row["detector_module"].startswith("eventkit."):
+        row["pole_method"] = "plugin"  # a plugin answers poles itself: no pole method ran
     for stage in (_pole_row, _depth_row, _headmotion_row, _control_row):
         row |= stage(inp)
     return _lead(row, LEADING)

@@ -2,8 +2,9 @@
 
 The detectors (:data:`DETECTORS`): Algorithm 2 as the paper words it (``method="paper"``) and
 ours (``method="robust"``, with two ablations), on the spiking Hough network's spikes
-(:class:`eventkit.snn.HoughSNN`), and the same two pole rules on the OpenCV frame baseline's
-lines (:mod:`eventkit.framehough`). Two kinds of data:
+(:class:`eventkit.perception.snn.HoughSNN`), and the same two pole rules on the OpenCV frame
+baseline's
+lines (:mod:`eventkit.perception.framehough`). Two kinds of data:
 
 - **Synthetic** scenes with ground truth: a dark vertical pole of known width sweeping
   sideways, plus thin moving stripes (the "width-2 poles" that fool the paper's rule) and
@@ -33,16 +34,14 @@ import numpy as np
 import pandas as pd
 
 from eventkit._version import __version__
-from eventkit.framehough import FrameHough, FrameHoughConfig
-from eventkit.importers import open_source
-from eventkit.pole import PoleConfig, detect_poles
-from eventkit.snn import HoughSNN, SNNConfig
-from eventkit.synthetic import (  # noqa: F401  (the generators: re-exported, their old home)
+from eventkit.io.importers import open_source
+from eventkit.perception.framehough import FrameHough, FrameHoughConfig
+from eventkit.perception.pole.config import PoleConfig
+from eventkit.perception.pole.detector import detect_poles
+from eventkit.perception.snn import HoughSNN, SNNConfig
+from eventkit.synthetic import (
     SceneConfig,
     SweepConfig,
-    edge_crossings,
-    pole_events,
-    stripe_events,
     sweep_column,
     synthetic_events,
 )
@@ -304,7 +303,7 @@ def accelerating_comparison(cfg: ComparisonConfig) -> pd.DataFrame:
 
 
 def load_events(path, window_s: tuple[float, float] | None = None) -> np.ndarray:
-    """All events of a recording (:func:`eventkit.importers.open_source`), optionally only
+    """All events of a recording (:func:`eventkit.io.importers.open_source`), optionally only
     those ``window_s`` = (start, end) s after its first event. Times are kept as recorded."""
     events = np.concatenate(list(open_source(path).chunks()))
     if window_s is not None:

@@ -1,7 +1,7 @@
 """Batch replay: run recordings through the perception stages, write ``<name>.replay.h5``.
 
-The stage objects are the very ones the online loop uses (:mod:`eventkit.snn`,
-:mod:`eventkit.pole`, ...); replay is a loop over event windows feeding them.
+The stage objects are the very ones the online loop uses (:mod:`eventkit.perception.snn`,
+:mod:`eventkit.perception.pole.detector`, ...); replay is a loop over event windows feeding them.
 """
 
 from __future__ import annotations
@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from eventkit._version import __version__
-from eventkit.config import apply_overrides, dumps, from_jsonable
-from eventkit.errors import ConfigError, EventkitError, printable
-from eventkit.h5out import H5Output
-from eventkit.importers import detect_format, open_source
-from eventkit.perception import GROUP_DTYPES, Perception, default_configs
-from eventkit.recording import Recording
-from eventkit.replayfile import open_replay  # noqa: F401  (re-exported: its old home)
+from eventkit.camera import DVS128, Camera
+from eventkit.config import apply_overrides, from_jsonable
+from eventkit.errors import ConfigError, EventkitError
+from eventkit.io.importers import detect_format, open_source
+from eventkit.io.recording import Recording
+from eventkit.io.replayfile import ReplayWriter
+from eventkit.io.schema import GROUND_TRUTH, HEADMOTION, ROBOT, h5path
+from eventkit.perception.chain import GROUP_DTYPES, Perception, default_configs
 from pipelines.replay_windows import Read, detected, window_reads
 
 
@@ -55,7 +55,7 @@ class ReplayResult:
 class EventInput:
     """Event windows of a recording or of any importable file, times relative to its start.
 
-    An importable file is read as :func:`eventkit.convert.convert` would store it
+    An importable file is read as :func:`eventkit.io.convert.convert` would store it
     (``t_offset`` = the first event's time), so replaying it directly or after conversion
     gives the same result.
     """
@@ -69,16 +69,20 @@ class EventInput:
         if self.format == "eventkit":
             self._rec = Recording(self.path)
             self.width, self.height = self._rec.width, self._rec.height
+            fov_deg = self._rec.meta.fov_deg
             self.n_events: int | None = len(self._rec)
             self.stored_config = dict(self._rec.config)
             h5 = self._rec.h5
-            if "robot/t" in h5 and "robot/head_angle" in h5:  # what the robot measured
-                self._head = (h5["robot/t"][()], h5["robot/head_angle"][()])
+            t, angle = h5path(ROBOT, "t"), h5path(ROBOT, "head_angle")
+            if t in h5 and angle in h5:  # what the robot measured
+                self._head = (h5[t][()], h5[angle][()])
         else:
             self._rec = None
             self._src = open_source(self.path, self.format, width=width, height=height)
             self.width, self.height = self._src.width, self._src.height
+            fov_deg = DVS128.fov_deg  # foreign files name no lens: the DVS128's 65°
             self.n_events = None
+        self.camera = Camera(width=self.width, height=self.height, fov_deg=fov_deg)
 
     def windows(self, window_us: int) -> Iterator[tuple[np.ndarray, int]]:
         """Yield ``(events, until)``: the stream is complete before ``until`` µs."""
@@ -126,7 +130,7 @@ def runs_headmotion(stage: str) -> bool:
     return REPLAY_STAGES.index(stage) >= REPLAY_STAGES.index("headmotion")
 
 
-def resolve_configs(width: int, height: int, sets: Sequence[str] = (), *, stage: str = "pole",
+def resolve_configs(sets: Sequence[str] = (), *, stage: str = "pole",
                     slot_ms: float | None = None, detector: str | None = None,
                     stored: dict | None = None) -> dict:
     """Defaults, then the recording's own stored configuration (so a replay computes what
@@ -138,7 +142,7 @@ def resolve_configs(width: int, height: int, sets: Sequence[str] = (), *, stage:
         early += [f"pole.slot_ms={slot_ms}", f"framehough.slot_ms={slot_ms}"]
     if detector is not None:
         early.append(f"perception.detector={detector}")
-    configs = default_configs(width, height) | {"replay": ReplayConfig()}
+    configs = default_configs() | {"replay": ReplayConfig()}
     configs = from_jsonable(configs, stored or {})
     return apply_overrides(configs, [*early, *sets])
 
@@ -161,16 +165,6 @@ def output_path(input_path: Path, out: str | os.PathLike | None, *, many: bool =
     return out / filename
 
 
-def _columns(rows: np.ndarray) -> dict[str, np.ndarray]:
-    return {name: rows[name] for name in rows.dtype.names}
-
-
-def _write(out: H5Output, rows: dict[str, np.ndarray], counts: dict[str, int]) -> None:
-    for group, data in rows.items():
-        out.append_columns(group, _columns(data))
-        counts[group] += len(data)
-
-
 def replay_file(path: str | os.PathLike, *, stage: str = "pole",
                 out: str | os.PathLike | None = None, sets: Sequence[str] = (),
                 slot_ms: float | None = None, detector: str | None = None,
@@ -191,10 +185,10 @@ def replay_file(path: str | os.PathLike, *, stage: str = "pole",
     started = time.perf_counter()
     source = EventInput(path, width=width, height=height)
     try:
-        configs = resolve_configs(source.width, source.height, sets, stage=stage,
+        configs = resolve_configs(sets, stage=stage,
                                   slot_ms=slot_ms, detector=detector,
                                   stored=source.stored_config)
-        chain = Perception(configs, width=source.width, height=source.height)
+        chain = Perception(configs, camera=source.camera)
         target = output_path(source.path, out, many=many)
         head = _headmotion(source, stage)
         result = _replay(source, chain, configs, stage, target, force, progress, head)
@@ -207,7 +201,7 @@ def _headmotion(source: EventInput, stage: str):
     """The ``/headmotion`` group, for stages that include it and recordings that allow it."""
     if not runs_headmotion(stage):
         return None
-    has_truth = source._rec is not None and "ground_truth" in source._rec.h5
+    has_truth = source._rec is not None and GROUND_TRUTH in source._rec.h5
     if not has_truth and stage != "headmotion":
         return None  # "control"/"all" on real data: the event chain still runs
     if not has_truth:
@@ -221,20 +215,13 @@ def _headmotion(source: EventInput, stage: str):
 
 def _replay(source: EventInput, chain: Perception, configs, stage, target, force, progress,
             head=None):
-    out = H5Output(target, force=force, inputs=(source.path,))
-    counts = {group: 0 for group in chain.groups}
+    out = ReplayWriter(target, source=source.path, force=force)
     n_events, t_last = 0, 0
     with out:
-        out.h5.attrs.update({
-            "created_by": f"eventkit {__version__}",
-            "input": printable(str(source.path.resolve())),  # HDF5 strings are UTF-8
-            "input_format": source.format, "stage": stage, "config": dumps(configs),
-            "sensor_width": source.width, "sensor_height": source.height, "complete": False,
-        })
-        for group in chain.groups:
-            for name, dt in GROUP_DTYPES[group].fields.items():
-                out.create(f"{group}/{name}", dt[0])
-        out.publish()  # refused here if another process writes the same output
+        out.start(stage=stage, source_format=source.format, configs=configs,
+                  width=source.width, height=source.height,
+                  groups={group: GROUP_DTYPES[group] for group in chain.groups},
+                  detector=chain.detector_provenance)
         window_us = int(round(configs["replay"].window_ms * 1000))
         with tqdm(total=source.n_events, desc=f"replay {source.path.name}", unit="ev",
                   unit_scale=True, disable=None if progress is None else not progress) as bar:
@@ -242,19 +229,16 @@ def _replay(source: EventInput, chain: Perception, configs, stage, target, force
             with contextlib.closing(detected(source.reads(window_us), chain)) as windows:
                 for events, until, lines in windows:
                     head_t, head_angle = source.head_samples(t_prev, until)
-                    _write(out, chain.downstream(lines, events, until=until, head_t_us=head_t,
-                                                 head_angle_rad=head_angle), counts)
+                    out.append_rows(chain.downstream(lines, events, until=until,
+                                                     head_t_us=head_t, head_angle_rad=head_angle))
                     t_prev = until
                     n_events += len(events)
                     t_last = int(events["t"][-1]) if len(events) else t_last
                     bar.update(len(events))
         head_t, head_angle = source.head_samples(t_prev, np.iinfo(np.int64).max)
-        _write(out, chain.finish(head_t_us=head_t, head_angle_rad=head_angle), counts)
+        out.append_rows(chain.finish(head_t_us=head_t, head_angle_rad=head_angle))
         if head is not None:
             attrs, datasets = head
-            out.append_columns("headmotion", datasets)
-            out.h5.require_group("headmotion").attrs.update(attrs)
-            counts["headmotion"] = len(next(iter(datasets.values())))
-        out.h5.attrs["events"] = n_events
-        out.h5.attrs["complete"] = True
-    return ReplayResult(source.path, target, n_events, counts, 0.0, t_last / 1e6)
+            out.write_group(HEADMOTION, datasets, attrs)
+        out.finish(events=n_events)
+    return ReplayResult(source.path, target, n_events, out.rows, 0.0, t_last / 1e6)

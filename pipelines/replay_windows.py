@@ -20,8 +20,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from eventkit.perception import Perception
-from eventkit.recording import Recording
+from eventkit.io.recording import Recording
+from eventkit.perception.chain import Perception
 
 WINDOWS_PER_READ = 24
 """Windows read from a recording at once (a multiple of :data:`DETECT_BATCH`)."""

@@ -38,9 +38,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from eventkit.errors import EventkitError, OutputExistsError
-from eventkit.h5out import written_atomically
-from eventkit.scene import Pole, Scene
-from eventkit.snn import HoughSNN
+from eventkit.io.publish import written_atomically
+from eventkit.io.schema import SNN
+from eventkit.perception.snn import HoughSNN
+from eventkit.scene.model import Pole, Scene
 from pipelines.rrd_images import (
     OFF_RGB,
     ON_RGB,
@@ -280,7 +281,7 @@ MAX_POLE_ROWS = 2000
 def _log_pole(rec: rr.RecordingStream, entity: str, pole: Pole, label: str, rgb,
               truth_t: np.ndarray | None) -> None:
     """A pole as a cylinder: static where it stands still, else its centre on the timeline
-    at the ground truth's times (:meth:`eventkit.scene.Pole.at`)."""
+    at the ground truth's times (:meth:`eventkit.scene.model.Pole.at`)."""
     h, r = float(pole.height), float(pole.radius)
     if not pole.moving or truth_t is None or not len(truth_t):
         rec.log(entity, rr.Cylinders3D(lengths=[h], radii=[r],
@@ -452,7 +453,7 @@ def _log_slots(rec, recording_path, replay: ReplayTables, world: WorldTables,
                                          width=width, height=height):
             own = snn.process(events)
             slot_spikes = spikes.until(t1) if spikes is not None else no_spikes
-            if replay.line_group == "snn" and len(own) != len(slot_spikes) and not warned:
+            if replay.line_group == SNN and len(own) != len(slot_spikes) and not warned:
                 warnings.warn(
                     f"{replay.path}: /snn has {len(slot_spikes)} spikes in the slot ending at "
                     f"{t1} us, the network re-run for the potential map {len(own)}; the replay "
@@ -470,7 +471,7 @@ def _log_slots(rec, recording_path, replay: ReplayTables, world: WorldTables,
                     pole = pole_lines(float(p["theta"]), float(p["width"]),
                                       float(p["offset"]), replay.pole_row, width, height)
             on_map = None
-            if replay.line_group == "snn":
+            if replay.line_group == SNN:
                 on_map = np.stack([slot_spikes["rho"] - 1.0, slot_spikes["theta"] * 1.0], axis=1)
             log_slot(
                 rec, t1, image=event_image(events, width, height),

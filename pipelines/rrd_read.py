@@ -1,7 +1,7 @@
 """Reading for :mod:`pipelines.rrd`: a replay's tables, the recording's world, events by slot.
 
 Plain arrays only (no rerun): :func:`read_replay` (the replay's small groups and its
-configuration, through :class:`eventkit.replayfile.ReplayFile`), :func:`read_world` (ground
+configuration, through :class:`eventkit.io.replayfile.ReplayFile`), :func:`read_world` (ground
 truth, scene and online decisions of a recording), :func:`iter_slots` (a recording's or any
 importable file's events, slot by slot) and :class:`SpikeStream` (a replay's spikes, slot by
 slot, one HDF5 block in memory).
@@ -21,10 +21,22 @@ import numpy as np
 from eventkit.config import from_jsonable
 from eventkit.errors import EventkitError
 from eventkit.events import EVENT_DTYPE
-from eventkit.importers import detect_format
-from eventkit.recording import Recording, is_recording
-from eventkit.replayfile import ReplayFile
-from eventkit.snn import SNNConfig
+from eventkit.io.importers import detect_format
+from eventkit.io.recording import Recording, is_recording
+from eventkit.io.replayfile import ReplayFile
+from eventkit.io.schema import (
+    CONTROL,
+    DEPTH,
+    FRAMEHOUGH,
+    GROUND_TRUTH,
+    POLE,
+    SCENE,
+    SCENE_ATTR,
+    SNN,
+    h5path,
+    online,
+)
+from eventkit.perception.snn import SNNConfig
 
 
 @dataclass(frozen=True)
@@ -88,12 +100,12 @@ def read_replay(replay_path: str | os.PathLike) -> ReplayTables:
         width, height = replay.width, replay.height
         stored = replay.config
         pole_cfg = stored.get("pole", {}) if isinstance(stored.get("pole"), dict) else {}
-        line_group = next((g for g in ("snn", "framehough") if f"{g}/t" in replay), None)
+        line_group = next((g for g in (SNN, FRAMEHOUGH) if h5path(g, "t") in replay), None)
         return ReplayTables(
             path=path, width=width, height=height, line_group=line_group,
-            pole=replay.rows("pole"), depth=replay.rows("depth"),
-            control=replay.rows("control"),
-            pole_row=float(pole_cfg.get("row", height / 2)),
+            pole=replay.rows(POLE), depth=replay.rows(DEPTH), control=replay.rows(CONTROL),
+            # pole.row null (or absent): the sensor's middle row, as PoleConfig.row_px
+            pole_row=float(height / 2 if pole_cfg.get("row") is None else pole_cfg["row"]),
             slot_ms=float(pole_cfg.get("slot_ms", 50.0)),
             snn=from_jsonable({"snn": SNNConfig()}, stored)["snn"],
         )
@@ -114,19 +126,20 @@ def read_world(recording_path: str | os.PathLike) -> WorldTables:
     with Recording(recording_path) as rec:
         h5 = rec.h5
         truth = None
-        if "ground_truth/t" in h5:
-            g = h5["ground_truth"]
+        if h5path(GROUND_TRUTH, "t") in h5:
+            g = h5[GROUND_TRUTH]
             truth = {k: g[k][()] for k in _TRUTH_FIELDS if k in g}
         scene = None
-        if "scene" in h5 and "scene" in h5["scene"].attrs:
+        if SCENE in h5 and SCENE_ATTR in h5[SCENE].attrs:
             try:
-                scene = json.loads(h5["scene"].attrs["scene"])
+                scene = json.loads(h5[SCENE].attrs[SCENE_ATTR])
             except (TypeError, ValueError):
                 scene = None
-        online = None
-        if "online/control/t" in h5 and "online/control/command" in h5:
-            online = {k: h5[f"online/control/{k}"][()] for k in ("t", "command")}
-        return WorldTables(truth=truth, scene=scene, online_control=online)
+        decided = None
+        columns = {k: h5path(online(CONTROL), k) for k in ("t", "command")}
+        if all(name in h5 for name in columns.values()):
+            decided = {k: h5[name][()] for k, name in columns.items()}
+        return WorldTables(truth=truth, scene=scene, online_control=decided)
 
 
 def iter_slots(recording_path: str | os.PathLike, slot_us: int, *,

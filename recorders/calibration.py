@@ -19,8 +19,12 @@ from typing import Any
 import numpy as np
 
 from eventkit.errors import OutputBusyError
-from eventkit.h5out import written_atomically
-from eventkit.headmotion import analyse_head_motion, fit_camera_offset_model, lateral_line
+from eventkit.io.publish import written_atomically
+from eventkit.perception.headmotion import (
+    analyse_head_motion,
+    fit_camera_offset_model,
+    lateral_line,
+)
 from recorders.headangle import HeadAngle
 from recorders.physics import SimConfig, SnakeSim
 
@@ -35,7 +39,7 @@ def cache_dir() -> Path:
 
 lateral_offsets = lateral_line
 """Signed distance of the camera from its mean straight path, m (+ = right of heading):
-:func:`eventkit.headmotion.lateral_line`, under the name this module gave it."""
+:func:`eventkit.perception.headmotion.lateral_line`, under the name this module gave it."""
 
 
 def _key(config: SimConfig, duration_s: float, settle_s: float) -> str:

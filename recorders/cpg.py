@@ -50,7 +50,7 @@ N_JOINTS = 15
 LATERAL = np.array([i % 2 == 0 for i in range(N_JOINTS)])
 """Per joint, head to tail: ``True`` for lateral (joint 1 is lateral)."""
 COMMANDS = (-1, 0, 1)
-"""Turn commands: −1 left, 0 straight, +1 right (eventkit.control)."""
+"""Turn commands: −1 left, 0 straight, +1 right (eventkit.perception.control)."""
 
 
 @dataclass(frozen=True, kw_only=True)

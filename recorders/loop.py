@@ -3,7 +3,7 @@
 One control tick (2 ms) at a time: the CPG turns the current command into servo targets,
 physics advances, and when the adaptive frame clock says so the head camera renders a
 frame, the DVS emulator turns it into events, and the perception chain of
-:mod:`eventkit.perception` (the very object replay runs) turns events into spikes, poles,
+:mod:`eventkit.perception.chain` (the very object replay runs) turns events into spikes, poles,
 depths and turn commands. Everything is streamed into a schema-1 recording.
 
 Rendering, the emulator and the frame clock run in a second process where the machine has
@@ -14,9 +14,11 @@ steps again where perception changed the command, and the recording is the same,
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import signal
+import threading
 import time
 import warnings
 from collections import deque
@@ -29,9 +31,11 @@ import numpy as np
 
 from eventkit._version import __version__
 from eventkit.config import to_jsonable
-from eventkit.h5out import interrupt
-from eventkit.perception import GROUP_DTYPES, Perception
-from eventkit.recording import RecordingWriter
+from eventkit.io.publish import interrupt
+from eventkit.io.recording import RecordingWriter
+from eventkit.io.schema import GROUND_TRUTH, HEADMOTION, ROBOT, SCENE, SCENE_ATTR, online
+from eventkit.perception.chain import GROUP_DTYPES, Perception
+from eventkit.scene.file import load_scene
 from recorders.calibration import calibrate
 from recorders.dvs import DVSEmulator
 from recorders.framesource import FrameClock, LocalFrames, WorkerError, WorkerFrames
@@ -44,7 +48,6 @@ from recorders.record_config import (  # noqa: F401  (re-exported: recorders.loo
     resolve_configs,
 )
 from recorders.render import make_renderer
-from recorders.scenes import load_scene
 
 OUTCOMES = ("reached", "timeout", "failed")
 
@@ -422,10 +425,9 @@ class ClosedLoop:
             self._pending_events = []
         for group, parts in self._pending_online.items():
             rows = np.concatenate(parts)
-            self.writer.append_group(f"online/{group}",
-                                     **{k: rows[k] for k in rows.dtype.names})
+            self.writer.append_group(online(group), **{k: rows[k] for k in rows.dtype.names})
         self._pending_online = {}
-        for group, cols in (("robot", self._robot), ("ground_truth", self._truth)):
+        for group, cols in ((ROBOT, self._robot), (GROUND_TRUTH, self._truth)):
             if cols["t"]:
                 self.writer.append_group(group, **{k: np.asarray(v, _COLUMN_DTYPES[k])
                                                    for k, v in cols.items()})
@@ -493,7 +495,8 @@ def _run(loop: ClosedLoop, config: RecordConfig, progress: bool | None) -> Recor
     from tqdm import tqdm
 
     writer = loop.writer
-    previous = signal.signal(signal.SIGTERM, _sigterm)
+    main = threading.current_thread() is threading.main_thread()  # a Dask task is not
+    previous = signal.signal(signal.SIGTERM, _sigterm) if main else None
     started = time.perf_counter()
     bar = tqdm(total=config.duration_s, unit="sim s", desc=f"record {config.scene}",
                disable=None if progress is None else not progress,
@@ -516,7 +519,8 @@ def _run(loop: ClosedLoop, config: RecordConfig, progress: bool | None) -> Recor
         outcome, reason = "failed", "interrupted"
     finally:
         bar.close()
-        signal.signal(signal.SIGTERM, previous)
+        if main:
+            signal.signal(signal.SIGTERM, previous)
     writer.set_attrs("/", outcome=outcome, outcome_reason=reason,
                      timers=_json(dataclasses.asdict(loop.timers)))
     path = writer.close(complete=complete)
@@ -538,11 +542,14 @@ def _config_json(configs: dict[str, Any]) -> dict[str, Any]:
 
 
 def _write_static(writer: RecordingWriter, loop: ClosedLoop, calibration: dict) -> None:
-    writer.set_attrs("scene", scene=loop.scene.to_json(), name=loop.rc.scene)
+    writer.set_attrs(SCENE, **{SCENE_ATTR: loop.scene.to_json()}, name=loop.rc.scene)
+    # what made the online poles: module, class, version, params (docs/benchmark.md)
+    writer.set_attrs("/", detector=json.dumps(loop.perception.detector_provenance,
+                                              sort_keys=True))
     scalars = {k: v for k, v in calibration.items() if not isinstance(v, list)}
-    writer.set_attrs("online/headmotion", **scalars)
-    writer.append_group("online/headmotion", t=np.asarray(calibration["t"], np.int64),
+    writer.set_attrs(online(HEADMOTION), **scalars)
+    writer.append_group(online(HEADMOTION), t=np.asarray(calibration["t"], np.int64),
                         lateral=np.asarray(calibration["lateral"], np.float64))
     for group in loop.perception.groups:  # empty groups exist even if nothing was detected
         for name, dt in GROUP_DTYPES[group].fields.items():
-            writer.append_group(f"online/{group}", **{name: np.empty(0, dt[0])})
+            writer.append_group(online(group), **{name: np.empty(0, dt[0])})

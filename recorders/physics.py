@@ -19,6 +19,7 @@ counter-clockwise from +y seen from above, in (−π, π]; 0 at the start.
 
 Examples
 --------
+>>> from eventkit.scene.generate import make_scene
 >>> sim = SnakeSim(make_scene("paper-case2"))
 >>> [round(float(v), 3) for v in sim.camera_pos]
 [-0.021, -0.92, 0.046]
@@ -35,16 +36,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eventkit.errors import ConfigError
+from eventkit.scene.groundtruth import PoleTruth, mat_to_quat, pole_ground_truth
+from eventkit.scene.model import Scene
 from recorders.cpg import CPG, CPGConfig
 from recorders.gait import STABILISATIONS, HeadStabiliser
-from recorders.scenes import (  # noqa: F401  (make_scene: for the doctest)
-    PoleTruth,
-    Scene,
-    make_scene,
-    mat_to_quat,
-    pole_ground_truth,
-    pole_names,
-)
+from recorders.scenes import pole_names
 from recorders.snake import (  # mujoco: imported with MUJOCO_GL=egl by default
     BODY_NAMES,
     CAMERA_NAME,
@@ -517,7 +513,7 @@ class SnakeSim:
     @property
     def ground_truth(self) -> PoleTruth:
         """The target pole seen from the current camera pose, where the pole is now
-        (:meth:`eventkit.scene.Pole.at` at :attr:`t_us`, where the last physics step put it).
+        (:meth:`eventkit.scene.model.Pole.at` at :attr:`t_us`, where the last physics step put it).
 
         Raises
         ------

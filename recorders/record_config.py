@@ -13,10 +13,10 @@ from typing import Any
 
 from eventkit.config import apply_overrides, check_numbers, parse_set
 from eventkit.errors import ConfigError
-from eventkit.perception import default_configs
+from eventkit.perception.chain import default_configs
+from eventkit.scene.file import load_scene
 from recorders.dvs import DVSConfig
 from recorders.physics import SimConfig
-from recorders.scenes import load_scene
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -26,7 +26,7 @@ class RecordConfig:
     scene: str = "paper-case2"
     """The scene, as given to ``--scene``: a built-in name (``paper-case1``, ``paper-case2``,
     ``random``, ``clutter``), a scene file ``.json`` or a recording ``.h5`` whose stored scene
-    is reused (:func:`eventkit.scenefile.load_scene`; ours: the paper's case 2)."""
+    is reused (:func:`eventkit.scene.file.load_scene`; ours: the paper's case 2)."""
     seed: int = 0
     """Seed of the scene (``random``, ``clutter``), the DVS noise and the simulation (ours)."""
     duration_s: float = 120.0
@@ -98,7 +98,7 @@ def apply_calibration(configs: dict[str, Any], calibration: dict, sets=()) -> di
 
     Examples
     --------
-    >>> from eventkit.perception import default_configs
+    >>> from eventkit.perception.chain import default_configs
     >>> cal = {"model_a": 0.1, "model_b": 0.0, "model_c": -0.3, "model_lag_s": 0.78,
     ...        "speed_m_s": 0.0395}
     >>> out = apply_calibration(default_configs(), cal, ["control.model_a=-0.124"])

@@ -1,10 +1,11 @@
-"""The scene as MuJoCo sees it: the MJCF of a :class:`~eventkit.scene.Scene`.
+"""The scene as MuJoCo sees it: the MJCF of a :class:`~eventkit.scene.model.Scene`.
 
-The scene model itself (:class:`Scene` and its parts: :mod:`eventkit.scene`;
-:func:`make_scene`: :mod:`eventkit.scenegen`; :func:`load_scene`: :mod:`eventkit.scenefile`;
-the pole's ground truth and the quaternion helpers: :mod:`eventkit.groundtruth`) imports no
-MuJoCo; its names are re-exported here for the simulator's modules. :func:`scene_mjcf` turns
-a scene into the MJCF pieces that :func:`recorders.snake.snake_mjcf` embeds.
+The scene model itself (:class:`~eventkit.scene.model.Scene` and its parts,
+:mod:`eventkit.scene.model`; making scenes, :mod:`eventkit.scene.generate`; scene files,
+:mod:`eventkit.scene.file`; the pole's ground truth and the quaternion helpers,
+:mod:`eventkit.scene.groundtruth`) imports no MuJoCo, and the simulator imports it from
+there. :func:`scene_mjcf` turns a scene into the MJCF pieces that
+:func:`recorders.snake.snake_mjcf` embeds.
 
 A pole that moves (the target or a look-alike, :attr:`Pole.velocity_mps`) is a mocap body
 of the same name holding its geom: :class:`recorders.physics.SnakeSim` sets its position
@@ -16,34 +17,7 @@ from __future__ import annotations
 
 import math
 
-from eventkit.groundtruth import (  # noqa: F401  (re-exported, as below)
-    PoleTruth,
-    level_camera_quat,
-    mat_to_quat,
-    pole_columns,
-    pole_depth,
-    pole_distance,
-    pole_ground_truth,
-    quat_to_mat,
-)
-from eventkit.scene import (  # noqa: F401  (re-exported: the simulator imports them from here)
-    FLOOR_KINDS,
-    RGB,
-    START_XY,
-    Distractor,
-    Floor,
-    Lighting,
-    Pole,
-    Room,
-    Scene,
-)
-from eventkit.scenefile import load_scene  # noqa: F401  (re-exported)
-from eventkit.scenegen import (  # noqa: F401  (re-exported)
-    PAPER_POLE_X,
-    PAPER_POLE_Y,
-    SCENE_NAMES,
-    make_scene,
-)
+from eventkit.scene.model import RGB, Pole, Scene
 
 LOOKALIKE_PREFIX = "lookalike"
 """Look-alike ``i``'s geom (and, if it moves, body) is named ``lookalike{i}``."""

@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 from eventkit.errors import ConfigError
 
 if TYPE_CHECKING:
-    from eventkit.scene import Scene
+    from eventkit.scene.model import Scene
 
 GL_IMPORT_ERROR: str | None = None
 """Why MuJoCo's OpenGL backend failed while ``mujoco`` was imported (``None`` if it did not);
@@ -199,7 +199,7 @@ def snake_mjcf(config: SnakeConfig | None = None, scene: Scene | None = None) ->
     ----------
     config : SnakeConfig, optional
         Physical parameters; defaults to the prototype's.
-    scene : eventkit.scene.Scene, optional
+    scene : eventkit.scene.model.Scene, optional
         Floor, walls, lights, the target pole and distractors. ``None``: a plain floor with a
         directional light and no pole (for gait measurements).
 

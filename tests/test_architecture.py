@@ -9,11 +9,11 @@ import sys
 import textwrap
 from pathlib import Path
 
-CORE = ["eventkit", "eventkit.cli", "eventkit.perception", "eventkit.recording",
-        "eventkit.importers", "eventkit.convert", "eventkit.info", "eventkit.benchmarks",
-        "eventkit.framehough", "eventkit.headmotion", "eventkit.export", "eventkit.replayfile",
-        "eventkit.scene", "eventkit.scenegen", "eventkit.clutter", "eventkit.scenefile",
-        "eventkit.groundtruth", "eventkit.synthetic"]
+CORE = sorted(["eventkit", "eventkit.cli"] + [
+    ".".join(p.relative_to(Path(__file__).resolve().parents[1]).with_suffix("").parts)
+    for p in (Path(__file__).resolve().parents[1] / "eventkit").rglob("*.py")
+    if p.name not in ("__init__.py", "__main__.py")])
+"""Every module of the core."""
 READERS = ["pipelines.replay", "pipelines.metrics", "pipelines.figures", "pipelines.rrd",
            "pipelines.batch", "pipelines.headmotion", "pipelines.pole_metrics",
            "pipelines.pole_comparison"]
@@ -180,5 +180,78 @@ def test_the_circle_finder_finds_a_circle():
 
 def test_no_circle_of_imports():
     graph = _graph()
-    assert "eventkit.pole_config" in graph["eventkit.pole"]
+    assert "eventkit.perception.pole.config" in graph["eventkit.perception.pole.detector"]
     assert _circles(graph) == []
+
+
+def test_the_public_names_are_importable_from_eventkit_and_listed():
+    code = textwrap.dedent("""
+        import json, sys
+        import eventkit
+        before = sorted(m for m in sys.modules if m.startswith("eventkit.perception"))
+        missing = [n for n in eventkit.__all__ if getattr(eventkit, n, None) is None]
+        print(json.dumps([before, missing, sorted(eventkit.__all__)]))
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    before, missing, listed = json.loads(out.stdout.strip().splitlines()[-1])
+    assert before == []  # the stages load on first use, not with ``import eventkit``
+    assert missing == []
+    for name in ("open_recording", "HoughSNN", "PoleDetector", "PoleConfig", "SNNConfig",
+                 "DepthConfig", "ControlConfig", "Perception", "Camera", "EventkitError"):
+        assert name in listed
+
+
+# --- the tree: a short top level, subpackages by concept, small files, the layers
+
+def _subpackage(module: str) -> str:
+    """``eventkit.io.h5in`` -> ``io``; a top-level module -> ``top``."""
+    parts = module.split(".")
+    if len(parts) > 2 or (len(parts) == 2 and (ROOT / "eventkit" / parts[1]).is_dir()):
+        return parts[1]
+    return "top"
+
+
+def test_a_short_top_level_and_subpackages_by_concept():
+    top = sorted(p.name for p in (ROOT / "eventkit").glob("*.py"))
+    subpackages = sorted(p.name for p in (ROOT / "eventkit").iterdir()
+                         if (p / "__init__.py").is_file())
+    assert len(top) <= 12, top
+    assert {"io", "perception", "scene"} <= set(subpackages), subpackages
+
+
+def test_no_file_over_600_lines():
+    long = {p.relative_to(ROOT).as_posix(): n for pkg in PACKAGES for p in _sources(pkg)
+            if (n := len(p.read_text().splitlines())) > 600}
+    assert long == {}
+
+
+def test_kernels_import_nothing_from_their_wrappers():
+    graph = _graph()
+    kernels = [m for m in graph if m.startswith("eventkit.")
+               and (m.rsplit(".", 1)[1].startswith("_") and "kernel" in m
+                    or m.endswith("._linalg"))]
+    assert len(kernels) >= 6, kernels
+    for k in kernels:
+        wrappers = {m for m in graph[k] if "kernel" not in m and not m.endswith("._linalg")}
+        assert wrappers == set(), (k, wrappers)
+
+
+LAYERS = {"top": {"top"}, "io": {"top", "io"}, "scene": {"top", "io", "scene"},
+          "perception": {"top", "io", "perception"}, "benchmarks": {"top", "io", "perception"}}
+"""Which parts of the core each part may import (docs/design.md, "Architecture"): files
+below the stages, scenes beside them; the CLI (at the top) hands commands on and is left out."""
+
+
+def test_the_core_layers_import_downwards_only():
+    graph = _graph()
+    bad = {}
+    for module, imported in graph.items():
+        if not module.startswith("eventkit") or module in ("eventkit", "eventkit.cli"):
+            continue
+        part = _subpackage(module)
+        wrong = {m for m in imported if m.startswith("eventkit")
+                 and m != "eventkit" and _subpackage(m) not in LAYERS[part] | {part}}
+        if wrong:
+            bad[module] = sorted(wrong)
+    assert bad == {}

@@ -20,9 +20,7 @@ from hdf5plugin import Blosc
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import eventkit.recording as recording
-from eventkit import h5chunks
-from eventkit._pack_kernel import pack_kernel, unpack_kernel
+import eventkit.io.recording as recording
 from eventkit.errors import (
     CorruptFileError,
     EventkitError,
@@ -30,7 +28,9 @@ from eventkit.errors import (
     OutOfBoundsError,
 )
 from eventkit.events import EVENT_DTYPE, make_events
-from eventkit.recording import Recording, RecordingWriter
+from eventkit.io import h5chunks
+from eventkit.io._pack_kernel import pack_kernel, unpack_kernel
+from eventkit.io.recording import Recording, RecordingWriter
 
 N = 300_000
 """Events of the test files: four full chunks of 65,536 rows and a partial fifth."""
@@ -103,7 +103,7 @@ def test_a_small_read_imports_neither_blosc2_nor_numba(tmp_path):
     path = write(tmp_path / "r.h5", stream(4))
     code = textwrap.dedent(f"""
         import sys
-        from eventkit.recording import BULK_EVENTS, Recording
+        from eventkit.io.recording import BULK_EVENTS, Recording
         with Recording({str(path)!r}) as rec:
             for _, w in rec.iter_time_windows(50_000):
                 pass
@@ -126,14 +126,14 @@ def test_bulk_reads_and_appends_use_the_kernels_only_where_numba_is_loaded(tmp_p
         import sys
         if {numba_first}:
             import numba
-        from eventkit.recording import Recording, RecordingWriter
+        from eventkit.io.recording import Recording, RecordingWriter
         with Recording({str(path)!r}) as rec:
             events = rec.events()
-        read = ("blosc2" in sys.modules, "eventkit._pack_kernel" in sys.modules)
+        read = ("blosc2" in sys.modules, "eventkit.io._pack_kernel" in sys.modules)
         with RecordingWriter({str(tmp_path / "w.h5")!r}, width=128, height=128,
                              source="test") as w:
             w.append(events)
-        print(read, "numba" in sys.modules, "eventkit._pack_kernel" in sys.modules)
+        print(read, "numba" in sys.modules, "eventkit.io._pack_kernel" in sys.modules)
     """)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from eventkit.perception import default_configs
+from eventkit.perception.chain import default_configs
 from recorders.loop import CALIBRATED, apply_calibration, resolve_configs
 
 CALIBRATION = {"model_a": 0.0575, "model_b": -0.0003, "model_c": -0.3154, "model_lag_s": 0.782,

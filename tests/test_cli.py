@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from eventkit.events import make_events
-from eventkit.h5out import COMPRESSIONS
-from eventkit.recording import Recording, RecordingWriter
+from eventkit.io.compression import COMPRESSIONS
+from eventkit.io.recording import Recording, RecordingWriter
 
 
 def assert_one_line_error(status, err, *words):

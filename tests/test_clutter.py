@@ -15,9 +15,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from eventkit.clutter import start_bearing_deg  # noqa: E402
-from eventkit.scene import START_XY, Scene  # noqa: E402
-from eventkit.scenegen import make_scene  # noqa: E402
+from eventkit.scene.clutter import start_bearing_deg  # noqa: E402
+from eventkit.scene.generate import make_scene  # noqa: E402
+from eventkit.scene.model import START_XY, Scene  # noqa: E402
 
 SEEDS = range(200)
 HORIZON_S = 150.0

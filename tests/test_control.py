@@ -8,7 +8,8 @@ import pickle
 import numpy as np
 import pytest
 
-from eventkit.control import (
+from eventkit.errors import ConfigError, EventkitError
+from eventkit.perception.control import (
     CONTROL_DTYPE,
     CONTROL_INPUT_DTYPE,
     ControlConfig,
@@ -18,9 +19,8 @@ from eventkit.control import (
     decide,
     pole_offset_m,
 )
-from eventkit.depth import DEPTH_DTYPE
-from eventkit.errors import ConfigError, EventkitError
-from eventkit.pole import POLE_DTYPE
+from eventkit.perception.depth import DEPTH_DTYPE
+from eventkit.perception.pole.detector import POLE_DTYPE
 
 # Algorithm 3 as the paper states it (row by row, across the camera's axis), dead band 5 cm
 PAPER = dict(rule="paper", yaw_compensation=False, deadband_m=0.05)
@@ -207,7 +207,7 @@ def test_timed_rule_by_hand(periods):
 
 
 def test_head_history_skips_repeats_and_forgets():
-    from eventkit.control import HeadHistory
+    from eventkit.perception.control import HeadHistory
 
     h = HeadHistory(keep_us=1_000)
     h.extend([0, 500], [0.1, 0.2])
@@ -220,8 +220,8 @@ def test_head_history_skips_repeats_and_forgets():
 @pytest.mark.parametrize(("kw", "name"), [
     (dict(rule="zigzag"), "rule"), (dict(turn_rate_deg_s=0), "turn_rate_deg_s"),
     (dict(settle_s=-1), "settle_s"), (dict(yaw_compensation=1), "yaw_compensation"),
-    (dict(deadband_m=-0.1), "deadband_m"), (dict(fov_deg=0), "fov_deg"),
-    (dict(width=1), "width"), (dict(model_a=math.inf), "model_a"),
+    (dict(deadband_m=-0.1), "deadband_m"),
+    (dict(model_a=math.inf), "model_a"),
     (dict(depth="best"), "depth"), (dict(hold_s=-1), "hold_s"),
 ])
 def test_config_validation(kw, name):

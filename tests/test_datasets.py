@@ -27,8 +27,8 @@ def test_build_skips_complete_files_and_eval_prints_the_metrics(paper_runs, tmp_
     for scene, (path, _) in paper_runs.items():
         shutil.copy(path, tmp_path / f"{scene}.h5")
     lines = []
-    paths = build_suite("paper", tmp_path, log=lines.append)  # both complete: nothing recorded
-    assert [p.name for p in paths] == ["paper-case1.h5", "paper-case2.h5"]
+    results = build_suite("paper", tmp_path, log=lines.append)  # both complete: nothing recorded
+    assert results == []
     assert lines == [f"skip {tmp_path / 'paper-case1.h5'} (complete)",
                      f"skip {tmp_path / 'paper-case2.h5'} (complete)"]
     table = tmp_path / "metrics.json"

@@ -8,15 +8,15 @@ import pickle
 import numpy as np
 import pytest
 
-from eventkit.depth import (
+from eventkit.errors import ConfigError, EventkitError, NonMonotonicTimestampsError
+from eventkit.perception.depth import (
     DEPTH_DTYPE,
     DepthConfig,
     DepthEstimator,
     paper_distance,
     robust_distance,
 )
-from eventkit.errors import ConfigError, EventkitError, NonMonotonicTimestampsError
-from eventkit.pole import POLE_DTYPE
+from eventkit.perception.pole.detector import POLE_DTYPE
 
 F_PX = 64 / math.tan(math.radians(32.5))  # 100.45 px (DVS128, 65° field of view)
 POLE_M = 0.1                              # pole diameter W
@@ -195,7 +195,7 @@ def test_slope_error_is_the_textbook_one_and_gates_the_estimate():
     """Without gait terms the fit is a weighted line: its slope's standard error is
     ``sqrt(Σ wt r² / (n − 2) / Σ wt (s − s̄)²)``, computed here by hand. A window whose
     noise hides the growth gives no estimate (the last accepted fit is carried instead)."""
-    from eventkit.depth import robust_fit_reference
+    from eventkit.perception.depth import robust_fit_reference
 
     t, d, w = approach(0.3, seed=1)
     sel = slice(0, 200)                                   # the first 10 s
@@ -263,7 +263,7 @@ def test_config_validation(kw, name):
 def test_fit_kernel_equals_the_numpy_reference(seed):
     """The numba width fit gives the reference's line and inliers, or refuses where it does:
     noisy, swinging, shrinking and outlier-ridden widths, with and without the gait terms."""
-    from eventkit.depth import robust_fit, robust_fit_reference
+    from eventkit.perception.depth import robust_fit, robust_fit_reference
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(3, 400))
@@ -286,7 +286,7 @@ def test_fit_kernel_equals_the_numpy_reference(seed):
 
 
 def test_scalar_helpers_equal_numpy():
-    from eventkit.depth import _median, _paper_scalar
+    from eventkit.perception.depth import _median, _paper_scalar
 
     rng = np.random.default_rng(3)
     for n in range(1, 25):

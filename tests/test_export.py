@@ -13,11 +13,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from eventkit.convert import convert
 from eventkit.errors import EventkitError, NonMonotonicTimestampsError, OutOfBoundsError
 from eventkit.events import EVENT_DTYPE, make_events
-from eventkit.export import EVT3_WRAP_US, export_events, output_format
-from eventkit.importers import open_source
+from eventkit.io.convert import convert
+from eventkit.io.export import EVT3_WRAP_US, export_events, output_format
+from eventkit.io.importers import open_source
 
 needs_dv = pytest.mark.skipif(importlib.util.find_spec("dv_processing") is None,
                               reason="dv-processing is a test extra: pip install -e '.[test]'")
@@ -120,9 +120,7 @@ def test_aedat4_export_is_read_event_for_event_by_dv_processing(case):
 @SETTINGS
 @given(event_arrays(), st.sampled_from(["evt2", "evt3"]))
 def test_evt_export_reimports_identically(case, version):
-    events, width, height = case
-    if version == "evt3":  # keep within one 24-bit time cycle; the wrap is tested below
-        events = events[events["t"] - (events["t"][0] if len(events) else 0) < EVT3_WRAP_US]
+    events, width, height = case  # gaps of up to 3 s: EVT 3.0 streams cross time wraps
     with tempfile.TemporaryDirectory() as folder:
         out = export_tmp(Path(folder), "ev.raw", version, events, width, height)
         got, w, h = read_back(out)
@@ -143,34 +141,28 @@ def around_evt3_wraps(draw):
     return make_events(t, np.arange(n) % 64, np.arange(n) % 48, np.arange(n) % 2)
 
 
-def faery_round_trip_is_exact(events, path: Path) -> bool:
-    """Write with faery directly (no eventkit checks) and read back with faery."""
+def read_with_faery(path: Path) -> np.ndarray:
+    """All events of an EVT file through faery's own decoder, as EVENT_DTYPE."""
     import faery
 
-    packet = np.empty(len(events), faery.EVENTS_DTYPE)
-    packet["t"], packet["x"], packet["y"], packet["on"] = (events[k] for k in "txyp")
-    faery.events_stream_from_array(packet, dimensions=(64, 48)).to_file(
-        path, file_type="evt", version="evt3")
-    back = np.concatenate(list(faery.events_stream_from_file(path, file_type="evt")))
-    return len(back) == len(events) and bool((back["t"] == events["t"]).all())
+    parts = list(faery.events_stream_from_file(path, file_type="evt"))
+    back = np.concatenate(parts) if parts else np.empty(0, faery.EVENTS_DTYPE)
+    return make_events(back["t"].astype(np.int64), back["x"], back["y"], back["on"])
 
 
 @SETTINGS
-@given(around_evt3_wraps())
-def test_evt3_export_refuses_exactly_what_faery_would_misdate(events):
+@given(around_evt3_wraps(), st.sampled_from(["evt2", "evt3"]))
+def test_evt_export_crosses_time_wraps(events, version):
+    """Any gap, 16.78 s and more included, round-trips: the encoder writes every wrap of
+    EVT 3.0's 24-bit time as TIME_HIGH 0xFFF, 0x000 (the refusal of faery-era exports is
+    gone); faery's decoder reads the same file alike."""
     with tempfile.TemporaryDirectory() as folder:
-        folder = Path(folder)
-        exact = faery_round_trip_is_exact(events, folder / "faery.raw")
-        out = folder / "ev.raw"
-        try:
-            export_events(out, "evt3", [events], width=64, height=48)
-        except EventkitError as e:
-            assert not exact, "refused a stream that faery reads back exactly"
-            assert "--to evt2" in str(e) and "time wrap" in str(e)
-            assert not list(folder.glob("ev.raw*"))
-        else:
-            assert exact, "exported a stream that faery misdates"
-            assert_same(read_back(out)[0], events)
+        out = Path(folder) / "ev.raw"
+        export_events(out, version, [events[:3], events[3:]], width=64, height=48)
+        got, w, h = read_back(out)
+        assert (w, h) == (64, 48)
+        assert_same(got, events)
+        assert_same(read_with_faery(out), events)
 
 
 @SETTINGS
@@ -268,10 +260,9 @@ def test_real_recordings_round_trip_through_every_format(tmp_path, shared_data):
         assert (gw, gh) == (w, h), name
         assert_same(got, events)
 
-    sparklers = shared_data / "prophesee_sparklers_evt2.raw"  # no size in its header
-    events, _, _ = read_back(sparklers, 640, 480)
-    out = convert(sparklers, tmp_path / "sparklers.raw", to="evt3", width=640,
-                  height=480).path
+    sparklers = shared_data / "prophesee_sparklers_evt2.raw"  # size from its plugin_name
+    events, _, _ = read_back(sparklers)
+    out = convert(sparklers, tmp_path / "sparklers.raw", to="evt3").path
     got, gw, gh = read_back(out)  # the size is now in the header
     assert (gw, gh) == (640, 480)
     assert_same(got, events)
@@ -322,8 +313,8 @@ def test_cli_errors_are_one_line(tmp_path, run_cli):
     status, _, err = run_cli("convert", wide, tmp_path / "w.raw", "--to", "evt2")
     assert_one_line_error(status, err, "4096x16", "2048", "aedat4")
     gap = write_txt(tmp_path / "gap.txt", make_events([0, 20_000_000], [1, 2], [1, 2], [1, 0]))
-    status, _, err = run_cli("convert", gap, tmp_path / "g.raw", "--to", "evt3")
-    assert_one_line_error(status, err, "gap.txt", "index 1", "--to evt2")
+    assert run_cli("convert", gap, tmp_path / "g3.raw", "--to", "evt3")[0] == 0  # 20 s gap
+    assert read_back(tmp_path / "g3.raw")[0]["t"].tolist() == [0, 20_000_000]
     assert run_cli("convert", gap, tmp_path / "g.raw", "--to", "evt2")[0] == 0
     status, _, err = run_cli("convert", gap, tmp_path / "g.raw", "--to", "evt2")
     assert_one_line_error(status, err, "--force")

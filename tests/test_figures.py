@@ -15,8 +15,8 @@ import pytest
 from eventkit._version import __version__
 from eventkit.errors import EventkitError
 from eventkit.events import make_events
-from eventkit.headmotion import analyse_head_motion
-from eventkit.recording import RecordingWriter
+from eventkit.io.recording import RecordingWriter
+from eventkit.perception.headmotion import analyse_head_motion
 from pipelines import figures as F
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -210,7 +210,7 @@ def test_head_trajectory_takes_the_longest_straight_stretch(tmp_path):
 
 @pytest.fixture(scope="module")
 def pen_recording(shared_data, tmp_path_factory) -> Path:
-    from eventkit.convert import convert
+    from eventkit.io.convert import convert
 
     path = tmp_path_factory.mktemp("pen") / "pen.h5"
     convert(shared_data / "dvs128_pen_sweeps.aedat", path)

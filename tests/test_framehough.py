@@ -11,14 +11,15 @@ import pytest
 
 from eventkit.errors import ConfigError, EventkitError, OutOfBoundsError
 from eventkit.events import make_events
-from eventkit.framehough import (
+from eventkit.perception.framehough import (
     FRAME_LINE_DTYPE,
     FrameHough,
     FrameHoughConfig,
     hough_lines,
     opencv_to_hough,
 )
-from eventkit.pole import PoleConfig, detect_poles
+from eventkit.perception.pole.config import PoleConfig
+from eventkit.perception.pole.detector import detect_poles
 
 
 def draw(theta_deg, rho, size=128):

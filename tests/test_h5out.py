@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from hdf5plugin import Blosc
 
-from eventkit.h5out import H5Output, partial_path, written_atomically
+from eventkit.io.h5out import H5Output
+from eventkit.io.publish import partial_path, written_atomically
 
 
 def test_a_failed_write_leaves_neither_the_file_nor_its_temporary_name(tmp_path):
@@ -66,7 +67,7 @@ def test_appends_in_any_pieces_with_flushes_between_are_stored_exactly(tmp_path,
 def test_every_write_covers_whole_chunks_or_ends_at_the_last_row(tmp_path, monkeypatch):
     # A chunk written in part is read back, decompressed and compressed again by the next
     # write into it; appends never do that, however they are cut and flushed.
-    import eventkit.h5out as h5out
+    import eventkit.io.h5out as h5out
 
     writes = []
     write_rows = h5out._write_rows
@@ -107,7 +108,7 @@ def test_blosc_shuffles_bytes_of_wide_values_and_bits_of_one_byte_values(tmp_pat
 
 
 def test_an_early_flush_writes_whole_chunks_and_the_next_flush_the_rest(tmp_path, monkeypatch):
-    import eventkit.h5out as h5out
+    import eventkit.io.h5out as h5out
 
     monkeypatch.setattr(h5out, "MAX_BUFFER_BYTES", 4000)  # 500 int64 rows
     out = H5Output(tmp_path / "o.h5", chunk_rows=64, flush_interval_s=3600)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from eventkit.errors import EventkitError
-from eventkit.headmotion import analyse_head_motion, fit_camera_offset_model
+from eventkit.perception.headmotion import analyse_head_motion, fit_camera_offset_model
 
 
 def trajectory(f_hz, amp_m, *, seconds=30.0, rate_hz=100.0, noise_m=0.005, drift_m_s=0.002,
@@ -102,7 +102,7 @@ def test_sine_fit_reaches_the_least_squares_optimum_of_a_bounded_brent_search(se
     squared residual is never larger (beyond rounding)."""
     from scipy.optimize import minimize_scalar
 
-    from eventkit.headmotion import _fit_at, _sine_fit
+    from eventkit.perception.headmotion import _fit_at, _sine_fit
 
     rng = np.random.default_rng(seed)
     f_hz = rng.uniform(0.1, 1.5)

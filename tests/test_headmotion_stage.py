@@ -10,13 +10,9 @@ import pytest
 
 from eventkit.errors import EventkitError
 from eventkit.events import make_events
-from eventkit.recording import Recording, RecordingWriter
-from pipelines.headmotion import (
-    headmotion_group,
-    lateral_line,
-    lateral_moving_average,
-    straight_segments,
-)
+from eventkit.io.recording import Recording, RecordingWriter
+from eventkit.perception.headmotion import lateral_line, lateral_moving_average
+from pipelines.headmotion import headmotion_group, straight_segments
 
 GT_DT_US = 10_000   # ground truth every 10 ms, as the recorder writes it
 ROBOT_DT_US = 2_000  # control ticks

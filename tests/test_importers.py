@@ -27,7 +27,7 @@ from eventkit.errors import (
     UnsupportedFormatError,
 )
 from eventkit.events import EVENT_DTYPE, check_bounds
-from eventkit.importers import FORMATS, EventSource, detect_format, open_source
+from eventkit.io.importers import FORMATS, EventSource, detect_format, open_source
 
 # --------------------------------------------------------------------------------------------
 # helpers (independent of the code under test)
@@ -129,15 +129,25 @@ def test_aedat4_extra_counts_other_tracks(shared_data):
     assert "events" not in src.extra["skipped_records"]
 
 
-def test_sparklers_raw_has_no_size_and_fills_a_vga_sensor(shared_data):
+def test_sparklers_raw_size_comes_from_its_plugin_name(shared_data, tmp_path):
     path = shared_data / "prophesee_sparklers_evt2.raw"
-    with pytest.raises(MissingSensorSizeError, match="--width/--height") as info:
-        open_source(path)
-    assert str(path) in str(info.value)
-    # The events fill exactly 640x480 (a Gen3 VGA sensor, plugin hal_plugin_gen3_fx3):
-    src, ev = read_all(path, width=640, height=480)
+    # No geometry: the header names the camera (a Gen3 VGA sensor), whose events fill
+    # exactly 640x480; --width/--height replace a size inferred from a name.
+    src, ev = read_all(path)
+    assert (src.width, src.height) == (640, 480)
+    assert src.extra["size_from"] == "plugin_name hal_plugin_gen3_fx3 (Prophesee Gen3.0 VGA)"
     assert (int(ev["x"].max()), int(ev["y"].max())) == (639, 479)
     assert src.extra["header"]["plugin_name"] == "hal_plugin_gen3_fx3"
+    assert src.extra["decoded"]["events"] == 521_252
+    big = open_source(path, width=1280, height=720)
+    assert (big.width, big.height, big.extra["size_from"]) == (1280, 720, "--width/--height")
+    # A camera not in the table keeps the one-line request for the size.
+    unknown = tmp_path / "unknown.raw"
+    data = path.read_bytes().replace(b"hal_plugin_gen3_fx3", b"hal_plugin_other_x").replace(
+        b"% system_ID 21", b"% system_ID 99")
+    unknown.write_bytes(data)
+    error = raises(MissingSensorSizeError, unknown, match="--width/--height")
+    assert "hal_plugin_other_x" in str(error) and "\n" not in str(error)
 
 
 @pytest.mark.parametrize("name, fmt", [(r[0], r[1]) for r in REAL])
@@ -370,7 +380,11 @@ def test_eventkit_recording_round_trip(tmp_path):
 
 @pytest.mark.parametrize("version", ["evt3", "evt2"])
 def test_evt_round_trip_through_faery_encoder(tmp_path, version):
+    # faery writes lone EVT 3.0 vector words (VECT_12 / VECT_8), read word by word as the
+    # format page describes them.
     ev = synthetic(5000, 320, 240)
+    run = slice(1000, 1300)  # one row at one time and polarity: faery writes vectors
+    ev["t"][run], ev["x"][run], ev["y"][run], ev["p"][run] = ev["t"][1000], np.arange(300), 7, 1
     path = tmp_path / f"{version}.raw"
     faery.events_stream_from_array(to_faery(ev), dimensions=(320, 240)).to_file(
         path, version=version)
@@ -540,10 +554,13 @@ def test_npy_float_timestamps_are_refused(tmp_path):
     raises(UnsupportedFormatError, path, match="seconds", width=8, height=8)
 
 
-def test_evt21_and_unversioned_raw_are_refused(tmp_path):
+def test_evt21_is_read_and_unversioned_raw_is_refused(tmp_path):
     path = tmp_path / "x.raw"
     path.write_bytes(b"% format EVT21;width=1280;height=720\n% end\n" + bytes(64))
-    raises(UnsupportedFormatError, path, match="2.1")
+    assert detect_format(path) == "evt2"  # EVT 2.1 is read as evt2, its version in extra
+    src, got = read_all(path)
+    assert src.extra["version"] == "2.1" and len(got) == 0
+    assert src.extra["skipped_words"]["before_first_time_high"] == 8
     path.write_bytes(b"% serial_number 1\n" + bytes(64))
     raises(UnsupportedFormatError, path, match="evt2")
 

@@ -11,7 +11,7 @@ import pytest
 
 from eventkit.errors import EventkitError
 from eventkit.events import make_events
-from eventkit.recording import RecordingWriter
+from eventkit.io.recording import RecordingWriter
 from pipelines.metrics import (
     command_agreement,
     command_switches,
@@ -266,7 +266,7 @@ def test_headmotion_taken_from_the_replay_group(short_recording, short_replay, t
 
     import h5py
 
-    from eventkit.recording import Recording
+    from eventkit.io.recording import Recording
     from pipelines.headmotion import headmotion_group
 
     replay = tmp_path / "with-hm.replay.h5"

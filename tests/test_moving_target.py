@@ -12,8 +12,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from eventkit.camera import Camera  # noqa: E402
-from eventkit.groundtruth import pole_ground_truth, quat_to_mat  # noqa: E402
-from eventkit.scene import Pole, Scene  # noqa: E402
+from eventkit.scene.groundtruth import pole_ground_truth, quat_to_mat  # noqa: E402
+from eventkit.scene.model import Pole, Scene  # noqa: E402
 
 V = 0.01  # 1 cm/s to the right
 MOVING = Scene(name="moving", pole=Pole(x=0.0, y=1.5, velocity_mps=(V, 0.0)))

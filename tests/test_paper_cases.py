@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from eventkit.recording import Recording
+from eventkit.io.recording import Recording
 
 
 @pytest.fixture(params=["paper-case1", "paper-case2"])

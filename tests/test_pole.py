@@ -10,15 +10,9 @@ import pytest
 
 from eventkit.errors import ConfigError, EventkitError, NonMonotonicTimestampsError
 from eventkit.events import SPIKE_DTYPE
-from eventkit.pole import (
-    POLE_DTYPE,
-    PoleConfig,
-    PoleDetector,
-    detect_poles,
-    extract_lines,
-    line_column,
-    paper_pole,
-)
+from eventkit.perception.lines import extract_lines, line_column
+from eventkit.perception.pole.config import PoleConfig
+from eventkit.perception.pole.detector import POLE_DTYPE, PoleDetector, detect_poles, paper_pole
 
 PAPER = PoleConfig(method="paper")
 ROBUST = PoleConfig()
@@ -213,7 +207,7 @@ def test_robust_reports_one_edge_with_the_track_width():
 def test_robust_on_snn_spikes_of_a_synthetic_pole(velocity):
     # eventkit.synthetic.pole_pair -> the Hough SNN -> pole: column 64 (moving at 60 px/s,
     # i.e. 3 px per slot), width 10
-    from eventkit.snn import HoughSNN
+    from eventkit.perception.snn import HoughSNN
     from eventkit.synthetic import pole_pair
 
     ev = pole_pair(64, 10, n_events=24_000, duration_us=300_000, velocity_px_s=velocity,
@@ -342,8 +336,8 @@ def test_real_pen_sweep(shared_data):
     within 8 rows of row 64 (the pen's centre, mid-slot). The pen is ≈ 4 px wide (a motion-
     compensated event histogram gives 3–5 px), so the width must be plausible: 2–10 px.
     """
-    from eventkit.importers import open_source
-    from eventkit.snn import HoughSNN
+    from eventkit.io.importers import open_source
+    from eventkit.perception.snn import HoughSNN
 
     ev = np.concatenate(list(open_source(shared_data / "dvs128_pen_sweeps.aedat").chunks()))
     t0 = int(ev["t"][0])
@@ -368,7 +362,8 @@ def test_cluster_kernel_equals_the_numpy_reference(seed):
     """The numba clustering gives the reference's labels, line for line, on random slots:
     spikes at every angle, and spikes in a narrow band of angles (the kernel then works on
     those rows only), at the ends of the angle range too."""
-    from eventkit.lines import _cluster_kernel, cluster_lines
+    from eventkit.perception._lines_kernel import cluster_kernel
+    from eventkit.perception.lines import cluster_lines_reference
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 400))
@@ -381,12 +376,12 @@ def test_cluster_kernel_equals_the_numpy_reference(seed):
     weight = rng.integers(1, 4 if seed % 2 else 2, theta.size).astype(np.float64)
     for rt, rr, support, lines in ((3, 3, 2.0, 8), (1, 2, 3.0, 16), (0, 0, 1.0, 4)):
         args = (theta.astype(np.int64), rho.astype(np.int64), weight, rt, rr, support, lines)
-        np.testing.assert_array_equal(_cluster_kernel(*args), cluster_lines(*args))
+        np.testing.assert_array_equal(cluster_kernel(*args), cluster_lines_reference(*args))
 
 
 def test_event_refinement_is_chunk_invariant_and_bounded():
     """Spikes and events fed in pieces give the poles of one call; the buffer stays small."""
-    from eventkit.snn import HoughSNN
+    from eventkit.perception.snn import HoughSNN
     from eventkit.synthetic import pole_pair
 
     ev = pole_pair(64, 10, n_events=24_000, duration_us=300_000, velocity_px_s=120.0, rng=5)
@@ -414,7 +409,7 @@ def test_event_refinement_is_chunk_invariant_and_bounded():
 @pytest.mark.parametrize("seed", range(4))
 def test_follow_motion_kernel_equals_the_numpy_reference(seed):
     """The numba follow_motion gives the reference's lines on random moving slots."""
-    from eventkit.lines import extract_lines, follow_motion, follow_motion_reference
+    from eventkit.perception.lines import extract_lines, follow_motion, follow_motion_reference
 
     rng = np.random.default_rng(seed)
     n = 400
@@ -436,7 +431,7 @@ def test_event_refit_width_resists_the_pole_face():
     symmetric refit's edges inward; the width's fit with cut inner windows resists them.
     Truth: edges at 40 and 44.6 px (200 events each, σ 0.3 px), 150 face events of each
     polarity spread over the pole."""
-    from eventkit.pole_refine import refine_pair
+    from eventkit.perception.pole.refine import refine_pair
 
     def width_error(seed, cfg):
         rng = np.random.default_rng(seed)
@@ -461,7 +456,7 @@ def test_event_refit_width_resists_the_pole_face():
 def test_refine_kernel_equals_the_numpy_reference(seed):
     """The numba refit gives the reference's edges and velocity, or refuses where it does:
     random sheets with noise, face events, clutter, few events, tilted and fast edges."""
-    from eventkit.pole_refine import refine_pair, refine_pair_reference
+    from eventkit.perception.pole.refine import refine_pair, refine_pair_reference
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(5, 400))
@@ -488,7 +483,8 @@ def test_refine_kernel_equals_the_numpy_reference(seed):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_line_stats_kernel_equals_the_numpy_reference(seed):
-    from eventkit.lines import LINE_DTYPE, _stats_kernel, line_stats_reference
+    from eventkit.perception._lines_kernel import stats_kernel
+    from eventkit.perception.lines import LINE_DTYPE, line_stats_reference
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 500))
@@ -499,7 +495,7 @@ def test_line_stats_kernel_equals_the_numpy_reference(seed):
     theta, rho = rng.integers(0, 180, n), rng.integers(1, 181, n)
     t, wt = rng.uniform(0, 50_000, n), rng.integers(1, 4, n).astype(np.float64)
     ref = line_stats_reference(labels, n_lines, theta, rho, t, wt)
-    fast = _stats_kernel(labels, n_lines, theta, rho, t, wt)
+    fast = stats_kernel(labels, n_lines, theta, rho, t, wt)
     for name, column in zip(("support", "theta", "rho", "t_mean", "s_tt", "s_tr"), fast,
                             strict=True):
         np.testing.assert_allclose(column, ref[name], rtol=1e-12, atol=1e-6)
@@ -509,7 +505,7 @@ def test_line_stats_kernel_equals_the_numpy_reference(seed):
 def test_a_pair_is_reported_with_its_own_width_not_the_filters():
     """The track filters the width (for gating and the one-edge reports), but a measured
     pair reports the width it measured: a 6 px track meets a 9 px pair."""
-    import eventkit.pole_robust as pr
+    import eventkit.perception.pole.robust as pr
 
 
     cfg = PoleConfig()

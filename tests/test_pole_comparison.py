@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from eventkit.pole import POLE_DTYPE
+from eventkit.perception.pole.detector import POLE_DTYPE
 from pipelines import pole_comparison as pc
 
 

@@ -1,7 +1,9 @@
-"""The robust pole method's numba kernels (eventkit/_pole_kernel.py) against their reference.
+"""The robust pole method's numba kernels (eventkit/perception/pole/_robust_kernel.py) against
+their reference.
 
 The kernels compute a slot's lines and candidate pairs; the decision is the same Python code
-for both paths (eventkit/pole_target.py). Poles and tracks must still come out bit for bit
+for both paths (eventkit/perception/pole/target.py). Poles and tracks must still come out bit for
+bit
 alike (docs/design.md: a gate decided on the last bit changes which pair wins), so every
 comparison here is exact.
 """
@@ -16,13 +18,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from eventkit import _pole_kernel as K
-from eventkit import pole_robust as R
-from eventkit import pole_target as T
 from eventkit.events import EVENT_DTYPE, SPIKE_DTYPE, make_events
-from eventkit.lines import LINE_DTYPE, follow_motion, line_column, merge_moving
-from eventkit.pole import PoleConfig, PoleDetector
-from eventkit.snn import HoughSNN
+from eventkit.perception.lines import LINE_DTYPE, follow_motion, line_column, merge_moving
+from eventkit.perception.pole import _robust_kernel as K
+from eventkit.perception.pole import robust as R
+from eventkit.perception.pole import target as T
+from eventkit.perception.pole.config import PoleConfig
+from eventkit.perception.pole.detector import PoleDetector
+from eventkit.perception.snn import HoughSNN
 
 SLOT = 50_000
 
@@ -193,9 +196,9 @@ def test_slot_kernel_equals_the_reference(seed, drift, at_end, merge, refine, si
     events = None if fields is None else (
         ev["x"].astype(np.float64), ev["y"].astype(np.float64),
         (ev["t"] - start).astype(np.float64), ev["p"] != 0)
-    ref = T.robust_pole(sp["theta"].astype(np.int64), sp["rho"].astype(np.int64),
+    ref = T.robust_pole_reference(sp["theta"].astype(np.int64), sp["rho"].astype(np.int64),
                         sp["t"] - start, sp["polarity"], cfg, track, slot, None, events)
-    fast = T.robust_pole_fast(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg, track,
+    fast = T.robust_pole(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg, track,
                               slot, None, fields, t0=start, events_t0=start)
     assert fast[0] == ref[0]
     assert_same_track(fast[1], ref[1])
@@ -211,10 +214,10 @@ def test_integer_weights_run_the_kernels_and_others_the_reference(monkeypatch):
         for k in range(40):
             sp, ev = _random_slot(rng, 100 + k)
             w = weights[:sp.size]
-            ref = T.robust_pole(sp["theta"].astype(np.int64), sp["rho"].astype(np.int64),
+            ref = T.robust_pole_reference(sp["theta"].astype(np.int64), sp["rho"].astype(np.int64),
                                 sp["t"] - (100 + k) * SLOT, sp["polarity"], cfg, None,
                                 100 + k, w, None)
-            fast = T.robust_pole_fast(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg,
+            fast = T.robust_pole(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg,
                                       None, 100 + k, w, t0=(100 + k) * SLOT)
             assert fast[0] == ref[0]
     monkeypatch.setattr(T, "kernels_match_numpy", lambda: False)

@@ -1,4 +1,5 @@
-"""Target identity (eventkit/pole_target.py): the first lock, what keeps it, re-acquisition.
+"""Target identity (eventkit/perception/pole/target.py): the first lock, what keeps it,
+re-acquisition.
 
 Streams of hand-made spikes and events, each slot holding a pole's two edges (ON left, OFF
 right, as a dark pole against a light wall shows them when the head turns right) and,
@@ -11,8 +12,9 @@ import numpy as np
 import pytest
 
 from eventkit.events import EVENT_DTYPE, SPIKE_DTYPE, make_events
-from eventkit.pole import PoleConfig, PoleDetector
-from eventkit.pole_target import acquire, edge_extents
+from eventkit.perception.pole.config import PoleConfig
+from eventkit.perception.pole.detector import PoleDetector
+from eventkit.perception.pole.target import acquire, edge_extents
 
 SLOT = 50_000
 CFG = PoleConfig()

@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 import pytest
 
-from eventkit.recording import Recording
+from eventkit.io.recording import Recording
 from recorders.loop import RecordConfig, record
 
 GROUPS = {"events", "robot", "ground_truth", "scene", "online"}

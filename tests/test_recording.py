@@ -20,7 +20,7 @@ from eventkit.errors import (
     OutputExistsError,
 )
 from eventkit.events import EVENT_DTYPE, make_events
-from eventkit.recording import Recording, RecordingWriter
+from eventkit.io.recording import Recording, RecordingWriter
 
 
 def random_stream(rng, n, *, t0=0, max_gap=3000, width=128, height=128):
@@ -185,7 +185,7 @@ def test_killed_writer_leaves_a_readable_partial_file(tmp_path):
     script = textwrap.dedent(f"""
         import os, numpy as np
         from eventkit.events import make_events
-        from eventkit.recording import RecordingWriter
+        from eventkit.io.recording import RecordingWriter
         w = RecordingWriter({str(path)!r}, width=128, height=128, source="test",
                             t_offset=0, flush_interval_s=0.0)
         for k in range(5):
@@ -205,7 +205,7 @@ def test_killed_writer_leaves_a_readable_partial_file(tmp_path):
 # --- the I/O paths: blocks, earlier defaults, other column dtypes ---------------------------
 
 def test_reads_and_writes_cut_into_blocks_give_the_same_events(tmp_path, monkeypatch):
-    import eventkit.recording as recording
+    import eventkit.io.recording as recording
 
     monkeypatch.setattr(recording, "UNPACK_ROWS", 113)
     monkeypatch.setattr(recording, "READ_BLOCK", 1000)
@@ -236,7 +236,7 @@ def test_a_decrease_across_appends_and_a_time_before_the_offset_are_refused(tmp_
 
 def _write_by_hand(path, events, blosc, dtypes=None):
     """A recording written with h5py directly: the layout, with given compression/dtypes."""
-    from eventkit.schema import RecordingMeta, ms_to_idx_entries
+    from eventkit.io.schema import RecordingMeta, ms_to_idx_entries
 
     meta = RecordingMeta(sensor_width=128, sensor_height=128, source="test",
                          created_by="eventkit 0.1.0", complete=True)

@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 from eventkit.cli import main
 from eventkit.errors import CorruptFileError
 from eventkit.events import make_events
-from eventkit.recording import Recording, RecordingWriter
+from eventkit.io.recording import Recording, RecordingWriter
 
 N = 300
 SIZE_ARGS = ("--width", "256", "--height", "256")
@@ -414,7 +414,7 @@ def test_a_damaged_heap_anywhere_a_value_points_is_refused(tmp_path, where):
 
 def test_opening_reads_the_heap_collections_attributes_point_at_not_the_whole_file(
         tmp_path, monkeypatch):
-    import eventkit.h5in as h5in
+    import eventkit.io.h5in as h5in
 
     scans = []
     monkeypatch.setattr(h5in, "_walk_every_collection", lambda *args: scans.append(args))

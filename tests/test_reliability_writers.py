@@ -28,8 +28,9 @@ from hypothesis import strategies as st
 from eventkit.config import apply_overrides
 from eventkit.errors import ConfigError, OutputBusyError, OutputExistsError
 from eventkit.events import make_events
-from eventkit.h5out import H5Output, partial_path
-from eventkit.recording import Recording, RecordingWriter
+from eventkit.io.h5out import H5Output
+from eventkit.io.publish import partial_path
+from eventkit.io.recording import Recording, RecordingWriter
 
 ENV = dict(os.environ, MUJOCO_GL="egl", PYTHONUNBUFFERED="1")
 
@@ -118,7 +119,7 @@ def _killed_writer(out: Path) -> None:
     subprocess.run([sys.executable, "-c", textwrap.dedent(f"""
         import os, numpy as np
         from eventkit.events import make_events
-        from eventkit.recording import RecordingWriter
+        from eventkit.io.recording import RecordingWriter
         w = RecordingWriter({str(out)!r}, width=128, height=128, source="test", t_offset=0)
         w.append(make_events(np.arange(100), np.zeros(100), np.zeros(100), np.ones(100)))
         w.out.flush()
@@ -201,7 +202,7 @@ def test_replay_refuses_inputs_that_would_write_the_same_output(tmp_path, run_cl
 _SLOW_WRITER = textwrap.dedent("""
     import sys, time, numpy as np
     from eventkit.events import make_events
-    from eventkit.recording import RecordingWriter
+    from eventkit.io.recording import RecordingWriter
     w = RecordingWriter(sys.argv[1], width=128, height=128, source="test",
                         flush_interval_s=0.02)
     t = 0
@@ -284,20 +285,21 @@ def test_a_stop_that_python_swallowed_still_stops_and_leaves_nothing(tmp_path, r
     Python ignores (seen once in CI: ``convert`` then completed and exited 0). The handler's
     flag is checked before the output gets its name: simulated here by setting it, without
     raising, while the file is being closed."""
-    import eventkit.h5out as h5out
+    import eventkit.io.compact as compact
+    from eventkit.io.publish import interrupt
 
     src, out = _npy(tmp_path / "in.npy", 20_000), tmp_path / "o.h5"
-    real = h5out._compacted
+    real = compact.compacted
 
     def swallowed(tmp, path):
-        h5out.interrupt.pending = True  # what the handler did before its exception was lost
+        interrupt.pending = True  # what the handler did before its exception was lost
         return real(tmp, path)
 
-    monkeypatch.setattr(h5out, "_compacted", swallowed)
+    monkeypatch.setattr(compact, "compacted", swallowed)
     rc, _, err = run_cli("convert", src, out, "--width", 128, "--height", 128)
     assert rc == 130 and err.strip() == "eventkit: interrupted", err
     assert _listing(tmp_path) == ["in.npy"]
-    monkeypatch.setattr(h5out, "_compacted", real)
+    monkeypatch.setattr(compact, "compacted", real)
     assert run_cli("convert", src, out, "--width", 128, "--height", 128)[0] == 0  # reset
 
 
@@ -459,7 +461,7 @@ def test_a_closed_pipe_ends_info_quietly(tmp_path):
 def test_files_written_atomically_get_the_usual_permissions(tmp_path):
     """A file made through the exclusive claim is rw for the user as any new file is (0o666
     less the umask), not executable."""
-    from eventkit.h5out import written_atomically
+    from eventkit.io.publish import written_atomically
 
     out = tmp_path / "x.json"
     with written_atomically(out) as tmp:

@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from eventkit.errors import EventkitError  # noqa: E402
+from eventkit.scene.generate import make_scene  # noqa: E402
 from recorders import render as render_mod  # noqa: E402
 from recorders.physics import SnakeSim  # noqa: E402
 from recorders.render import (  # noqa: E402
@@ -21,7 +22,6 @@ from recorders.render import (  # noqa: E402
     RendererUnavailableError,
     make_renderer,
 )
-from recorders.scenes import make_scene  # noqa: E402
 
 ROW = 40  # an image row above the horizon, where the pole stands against the far wall
 
@@ -145,7 +145,7 @@ def test_broken_gl_backend_at_import_falls_back():
     code = (
         "import warnings; warnings.simplefilter('ignore')\n"
         "from recorders.physics import SnakeSim\n"
-        "from recorders.scenes import make_scene\n"
+        "from eventkit.scene.generate import make_scene\n"
         "from recorders.render import make_renderer, RendererUnavailableError\n"
         "sim = SnakeSim(make_scene('paper-case2'))\n"
         "r = make_renderer(sim.model, 'auto')\n"

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from eventkit.cli import main
-from eventkit.convert import convert
 from eventkit.errors import ConfigError, OutputExistsError
-from eventkit.pole import PoleConfig, detect_poles
-from eventkit.recording import RecordingWriter
-from eventkit.snn import HoughSNN
+from eventkit.io.convert import convert
+from eventkit.io.recording import RecordingWriter
+from eventkit.perception.pole.config import PoleConfig
+from eventkit.perception.pole.detector import detect_poles
+from eventkit.perception.snn import HoughSNN
 from pipelines.demo import synthetic_approach
 from pipelines.replay import output_path, replay_file
 
@@ -63,7 +64,7 @@ def test_set_overrides_reach_the_stages_and_the_stored_config(approach, tmp_path
     path, events = approach
     out = replay_file(path, stage="snn", out=tmp_path / "t30.h5",
                       sets=["snn.threshold=30"]).output
-    from eventkit.snn import SNNConfig
+    from eventkit.perception.snn import SNNConfig
 
     expected = HoughSNN(SNNConfig(threshold=30)).process(events)
     assert len(read_group(out, "snn")["t"]) == len(expected)

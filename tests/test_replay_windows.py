@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import pipelines.replay_windows as rw
-from eventkit.perception import Perception, default_configs
-from eventkit.recording import Recording, RecordingWriter
+from eventkit.io.recording import Recording, RecordingWriter
+from eventkit.perception.chain import Perception, default_configs
 from pipelines.demo import synthetic_approach
 from pipelines.replay import EventInput, replay_file
 

@@ -1,4 +1,4 @@
-"""The replay-file reader (eventkit/replayfile.py), on files the real writer made."""
+"""The replay-file reader (eventkit/io/replayfile.py), on files the real writer made."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from eventkit.errors import CorruptFileError, EventkitError
-from eventkit.recording import RecordingWriter
-from eventkit.replayfile import (
+from eventkit.io.recording import RecordingWriter
+from eventkit.io.replayfile import (
     ReplayFile,
     first_group,
     group_columns,

@@ -92,7 +92,7 @@ def test_rrd_of_paper_case(short_recording, short_replay, tmp_path):
 
 def test_rrd_streams_the_events_slot_by_slot(short_recording, short_replay, tmp_path,
                                              monkeypatch):
-    from eventkit.recording import Recording
+    from eventkit.io.recording import Recording
 
     sizes = []
     events = Recording.events

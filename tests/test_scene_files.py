@@ -1,6 +1,6 @@
 """Scenes from files: ``eventkit record --scene FILE.json`` and ``--scene REC.h5``.
 
-The format is docs/simulator.md, "Scene files"; the loader is :mod:`eventkit.scenefile`.
+The format is docs/simulator.md, "Scene files"; the loader is :mod:`eventkit.scene.file`.
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ import h5py  # noqa: E402
 import pytest  # noqa: E402
 
 from eventkit.errors import ConfigError  # noqa: E402
-from eventkit.scene import Floor, Lighting, Pole, Room, Scene  # noqa: E402
-from eventkit.scenefile import load_scene  # noqa: E402
-from eventkit.scenegen import make_scene  # noqa: E402
+from eventkit.scene.file import load_scene  # noqa: E402
+from eventkit.scene.generate import make_scene  # noqa: E402
+from eventkit.scene.model import Floor, Lighting, Pole, Room, Scene  # noqa: E402
 
 
 def _write(path, data) -> str:
@@ -152,7 +152,7 @@ def file_recording(tmp_path_factory):
 
 
 def test_recording_a_scene_file_stores_it_and_says_which(file_recording):
-    from eventkit.recording import Recording
+    from eventkit.io.recording import Recording
 
     scene_path, out = file_recording
     with Recording(out) as rec:
@@ -165,7 +165,7 @@ def test_recording_a_scene_file_stores_it_and_says_which(file_recording):
 
 
 def test_a_recording_given_as_scene_reuses_its_scene(file_recording, tmp_path, run_cli):
-    from eventkit.recording import Recording
+    from eventkit.io.recording import Recording
 
     _, first = file_recording
     out = tmp_path / "again.h5"
@@ -185,7 +185,7 @@ where a pole standing still there would be 1.2 m away."""
 def test_a_moving_pole_is_reached_where_it_is(tmp_path, run_cli):
     import numpy as np
 
-    from eventkit.recording import Recording
+    from eventkit.io.recording import Recording
 
     scene, out = _write(tmp_path / "approach.json", APPROACH), tmp_path / "approach.h5"
     status, stdout, stderr = run_cli("record", "--scene", scene, "--duration", "3", "--out", out)

@@ -12,13 +12,9 @@ import pytest  # noqa: E402
 
 from eventkit.camera import Camera  # noqa: E402
 from eventkit.errors import ConfigError  # noqa: E402
-from recorders.physics import Physics  # noqa: E402
-from recorders.scenes import (  # noqa: E402
-    Floor,
-    Pole,
-    Scene,
+from eventkit.scene.generate import make_scene  # noqa: E402
+from eventkit.scene.groundtruth import (  # noqa: E402
     level_camera_quat,
-    make_scene,
     mat_to_quat,
     pole_columns,
     pole_depth,
@@ -26,6 +22,8 @@ from recorders.scenes import (  # noqa: E402
     pole_ground_truth,
     quat_to_mat,
 )
+from eventkit.scene.model import Floor, Pole, Scene  # noqa: E402
+from recorders.physics import Physics  # noqa: E402
 from recorders.snake import SnakeConfig, build_model  # noqa: E402
 
 F = Camera().focal_px  # 100.45 px

@@ -18,9 +18,9 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from eventkit.errors import ConfigError  # noqa: E402
-from eventkit.headmotion import analyse_head_motion  # noqa: E402
+from eventkit.perception.headmotion import analyse_head_motion  # noqa: E402
+from eventkit.scene.generate import make_scene  # noqa: E402
 from recorders.physics import Physics, SimConfig, SnakeSim  # noqa: E402
-from recorders.scenes import make_scene  # noqa: E402
 from recorders.snake import (  # noqa: E402
     CAMERA_NAME,
     JOINT_NAMES,

@@ -10,7 +10,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from eventkit import snn as snn_mod
 from eventkit.errors import (
     ConfigError,
     EventkitError,
@@ -18,7 +17,8 @@ from eventkit.errors import (
     OutOfBoundsError,
 )
 from eventkit.events import EVENT_DTYPE, SPIKE_DTYPE, make_events
-from eventkit.snn import HoughSNN, SNNConfig, reference_hough
+from eventkit.perception import snn as snn_mod
+from eventkit.perception.snn import HoughSNN, SNNConfig, hough_reference
 from eventkit.synthetic import moving_edges_with_noise, pole_pair, straight_edge
 
 
@@ -71,7 +71,7 @@ def test_40_inputs_in_one_microsecond_fire_every_fourth_angle():
     expected[178, rho_of(40, 0, 178) - 1] = 1.0  # rho(178) = rho(179) = 1
     expected[179, rho_of(40, 0, 179) - 1] = 1.0
     np.testing.assert_array_equal(v, expected)
-    ref_spikes, ref_v = reference_hough(events, return_potentials=True)
+    ref_spikes, ref_v = hough_reference(events, return_potentials=True)
     assert ref_spikes.tobytes() == spikes.tobytes()
     np.testing.assert_array_equal(ref_v, expected)
 
@@ -110,7 +110,7 @@ def test_reaching_the_threshold_exactly_fires():
     assert cfg.integer_units() == (4000, 1, 160_000)
     spikes = HoughSNN(cfg).process(burst(41, dt=100))
     assert spikes["theta"].tolist() == FIRED_1_MOD_4
-    assert spikes.tobytes() == reference_hough(burst(41, dt=100), cfg).tobytes()
+    assert spikes.tobytes() == hough_reference(burst(41, dt=100), cfg).tobytes()
     assert len(HoughSNN(cfg).process(burst(40, dt=100))) == 0
 
 
@@ -132,7 +132,7 @@ def test_refractory_neurons_ignore_input():
         assert spikes["theta"][:45].tolist() == FIRED_1_MOD_4
         assert spikes["theta"][45:].tolist() == second, refractory
         assert (spikes["t"][45:] == 500).all()
-        assert spikes.tobytes() == reference_hough(events, cfg).tobytes()
+        assert spikes.tobytes() == hough_reference(events, cfg).tobytes()
 
 
 def test_no_inhibition_resets_only_the_neuron_that_fired():
@@ -197,7 +197,7 @@ def test_fast_kernel_matches_reference_spike_for_spike(name):
     make, cfg = CASES[name]
     events = make()
     assert len(events) <= 4000  # the reference is slow
-    ref, ref_v = reference_hough(events, cfg, return_potentials=True)
+    ref, ref_v = hough_reference(events, cfg, return_potentials=True)
     snn = HoughSNN(cfg)
     fast = snn.process(events)
     assert len(ref) >= 20, "a case with hardly any spikes tests nothing"
@@ -221,7 +221,7 @@ def test_fast_kernel_matches_reference_across_long_gaps():
                                    t0_us=start + 1, rng=rng))
     events = np.concatenate(parts)
     for cfg in (SNNConfig(), SNNConfig(decay_per_ms=1000.0), SNNConfig(decay_per_ms=0.0)):
-        ref, ref_v = reference_hough(events, cfg, return_potentials=True)
+        ref, ref_v = hough_reference(events, cfg, return_potentials=True)
         snn = HoughSNN(cfg)
         fast = np.concatenate([snn.process(c) for c in np.array_split(events, 7)])
         assert len(ref) > 0
@@ -244,7 +244,7 @@ def test_fast_kernel_matches_reference_at_the_int32_limits():
         parts.append(burst(2, x=41 + k, y=11, p=p, t0=start + 6))
         parts.append(burst(5, x=40 + k, y=10, p=1 - p, t0=start + 8, dt=1))
     events = np.concatenate(parts)
-    ref, ref_v = reference_hough(events, cfg, return_potentials=True)
+    ref, ref_v = hough_reference(events, cfg, return_potentials=True)
     snn = HoughSNN(cfg)
     fast, largest = [], 0
     for segment in np.array_split(events, 5):
@@ -260,7 +260,7 @@ def test_threshold_below_one_input_fires_on_every_input():
     events = random_stream(200, 6)
     cfg = SNNConfig(threshold=0.5)
     fast = HoughSNN(cfg).process(events)
-    assert fast.tobytes() == reference_hough(events, cfg).tobytes()
+    assert fast.tobytes() == hough_reference(events, cfg).tobytes()
     assert (fast["rho"] >= 1).all() and (fast["rho"] <= 180).all()
 
 
@@ -443,7 +443,7 @@ def test_theta_ranges_cover_every_valid_angle(width, height):
     th = np.arange(180)
     u = (xx.reshape(-1, 1).astype(float) * np.sin(np.deg2rad(th))
          + yy.reshape(-1, 1).astype(float) * np.cos(np.deg2rad(th)) + 0.5)
-    valid = (np.floor(u) >= 1) & (np.floor(u) <= 180)
+    valid = (np.floor(u) >= 1) & (np.floor(u) <= snn_mod.rho_count(width, height))
     inside = (th >= lo[:, None].astype(int)) & (th < hi[:, None].astype(int))
     assert not (valid & ~inside).any()
     first = np.where(valid.any(1), valid.argmax(1), 0)
@@ -465,7 +465,7 @@ def test_index_table_holds_the_neuron_of_every_valid_angle():
 @pytest.mark.parametrize("name", list(CASES))
 def test_kernel_without_the_index_table_matches_the_reference(name, monkeypatch):
     """Large sensors compute the indices per event: same spikes as the reference."""
-    import eventkit._snn_kernel as kernel_mod
+    import eventkit.perception._snn_kernel as kernel_mod
 
     monkeypatch.setattr(kernel_mod, "_TABLE_MAX_BYTES", 0)
     snn_mod._index_table.cache_clear()
@@ -474,6 +474,37 @@ def test_kernel_without_the_index_table_matches_the_reference(name, monkeypatch)
         events = make()
         snn = HoughSNN(cfg)
         assert snn.table_nbytes < 40_000
-        assert snn.process(events).tobytes() == reference_hough(events, cfg).tobytes()
+        assert snn.process(events).tobytes() == hough_reference(events, cfg).tobytes()
     finally:
         snn_mod._index_table.cache_clear()
+
+
+@pytest.mark.parametrize(("width", "height", "n_rho", "table"), [
+    (128, 128, 180, "uint16"), (240, 180, 299, "uint16"), (346, 260, 432, "none"),
+    (640, 480, 799, "none")])
+def test_the_grid_is_sized_to_the_sensor_and_kernel_equals_reference(width, height, n_rho,
+                                                                    table):
+    # rho runs to the diagonal between pixel centres: vertical lines right of x = 180 on a
+    # DAVIS240 reach the grid; the kernel (with or without its index table) stays the oracle's
+    assert snn_mod.rho_count(width, height) == n_rho
+    tab = snn_mod._index_table(width, height)
+    assert (tab.dtype.name if tab.size else "none") == table
+    rng = np.random.default_rng(width)
+    n = 1500
+    ev = np.zeros(n, EVENT_DTYPE)
+    ev["t"] = np.sort(rng.integers(0, 100_000, n))
+    ev["x"], ev["y"] = rng.integers(0, width, n), rng.integers(0, height, n)
+    ev["p"] = rng.integers(0, 2, n)
+    cfg = SNNConfig(threshold=3)
+    fast = HoughSNN(cfg, width=width, height=height).process(ev)
+    assert fast.tobytes() == hough_reference(ev, cfg, width=width, height=height).tobytes()
+
+
+def test_a_vertical_line_right_of_x_180_on_a_davis240_fires_where_it_is():
+    from eventkit.synthetic import straight_edge
+
+    ev = straight_edge(90, 220, n_events=600, duration_us=5000, width=240, height=180,
+                       rng=0)
+    spikes = HoughSNN(width=240, height=180).process(ev)
+    cells = list(zip(spikes["theta"].tolist(), spikes["rho"].tolist(), strict=True))
+    assert cells[0] == (90, 220) and cells.count((90, 220)) > len(cells) / 2

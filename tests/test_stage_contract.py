@@ -8,12 +8,12 @@ import pickle
 import numpy as np
 import pytest
 
-from eventkit.control import Controller, control_inputs
-from eventkit.depth import DepthEstimator
-from eventkit.framehough import FrameHough
-from eventkit.perception import Perception, default_configs
-from eventkit.pole import PoleDetector
-from eventkit.snn import HoughSNN
+from eventkit.perception.chain import Perception, default_configs
+from eventkit.perception.control import Controller, control_inputs
+from eventkit.perception.depth import DepthEstimator
+from eventkit.perception.framehough import FrameHough
+from eventkit.perception.pole.detector import PoleDetector
+from eventkit.perception.snn import HoughSNN
 from eventkit.synthetic import pole_pair
 
 

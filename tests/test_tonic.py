@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from eventkit.convert import convert
 from eventkit.events import make_events
-from eventkit.recording import Recording, RecordingWriter
+from eventkit.io.convert import convert
+from eventkit.io.recording import Recording, RecordingWriter
 
 transforms = pytest.importorskip("tonic.transforms",
                                  reason="tonic is a test extra: pip install -e '.[test]'")

@@ -14,6 +14,7 @@ import os
 import platform
 import time
 from collections.abc import Callable, Mapping
+from pathlib import Path
 
 from eventkit.errors import EventkitError
 
@@ -218,3 +219,20 @@ def summary_markdown(rows: list[dict]) -> str:
                      + ", ".join(f"{b} {_per_core(v0)} → {_per_core(v1)}"
                                  for b, (v0, v1) in speeds.items()) + ".")
     return "\n".join(lines)
+
+
+def save_path(name: str) -> Path:
+    """``bench --save NAME``: a .json file whose folder exists and may be written, checked
+    before the run rather than after it."""
+    from eventkit.io.publish import check_output_path
+
+    path = Path(name)
+    if path.suffix.lower() != ".json":
+        raise EventkitError(f"--save {name}: name the file .json")
+    if not path.parent.is_dir():
+        raise EventkitError(f"--save {name}: folder {path.parent} does not exist; create it "
+                            "first")
+    try:  # a folder named *.json, or one we cannot write to, fails now, not after the run
+        return check_output_path(path, force=True)
+    except EventkitError as e:
+        raise EventkitError(f"--save {name}: {e}") from e

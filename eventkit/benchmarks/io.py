@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-import eventkit.recording as recording
+import eventkit.io.recording as recording
 from eventkit.events import make_events
-from eventkit.h5out import DEFAULT_COMPRESSION
-from eventkit.recording import Recording, RecordingWriter
+from eventkit.io.compression import DEFAULT_COMPRESSION
+from eventkit.io.recording import Recording, RecordingWriter
 
 
 def generated_stream(n_events: int, *, rate_eps: float = 1e6, seed: int = 0,
@@ -34,7 +34,7 @@ def generated_stream(n_events: int, *, rate_eps: float = 1e6, seed: int = 0,
 
 _WINDOW_MEMORY_PROBE = textwrap.dedent("""
     import json, sys, tracemalloc
-    from eventkit.recording import Recording
+    from eventkit.io.recording import Recording
 
     def rss():
         for line in open("/proc/self/status"):
@@ -93,7 +93,7 @@ def run(n_events: int = 10_000_000, *, compression: str = DEFAULT_COMPRESSION, r
     Each of ``rounds`` rounds writes a new file (``RecordingWriter.append`` of 1M-event
     chunks, close included) and reads it back (``Recording.iter_chunks(1_000_000)``, open
     included), once with the compiled kernels (as in a process that has numba loaded) and
-    once without (``eventkit.recording.COMPILED_IO``), interleaved; a first, untimed round
+    once without (``eventkit.io.recording.COMPILED_IO``), interleaved; a first, untimed round
     of one chunk loads the Blosc plugin, python-blosc2 and the kernels. The 50 ms windows
     are iterated ``window_rounds`` times, each in a fresh subprocess (start-up included).
     Rows carry the median round (``seconds``, ``events_per_s``), the spread

@@ -5,8 +5,8 @@ from __future__ import annotations
 import statistics
 import time
 
-from eventkit.framehough import FrameHough
-from eventkit.snn import HoughSNN, SNNConfig, reference_hough
+from eventkit.perception.framehough import FrameHough
+from eventkit.perception.snn import HoughSNN, SNNConfig, hough_reference
 from eventkit.synthetic import moving_edges_with_noise
 
 
@@ -23,7 +23,8 @@ def _rounds(repeats: int, fn) -> tuple[dict, object]:
 
 def run(n_events: int = 2_000_000, *, seed: int = 0, reference_events: int = 20_000,
         repeats: int = 3, config: SNNConfig | None = None) -> list[dict]:
-    """Time :class:`~eventkit.snn.HoughSNN` and :func:`~eventkit.snn.reference_hough`.
+    """Time :class:`~eventkit.perception.snn.HoughSNN` and
+    :func:`~eventkit.perception.snn.hough_reference`.
 
     The stream is :func:`~eventkit.synthetic.moving_edges_with_noise` (128x128, several
     swinging edges, 10 % noise, 300 kev/s). The kernel runs once on a short prefix first, so
@@ -48,7 +49,7 @@ def run(n_events: int = 2_000_000, *, seed: int = 0, reference_events: int = 20_
     fast, fast_spikes = _rounds(repeats, lambda: HoughSNN(cfg).process(events))
     snn = HoughSNN(cfg)
     sub = events[:reference_events]
-    ref, ref_spikes = _rounds(1, lambda: reference_hough(sub, cfg))
+    ref, ref_spikes = _rounds(1, lambda: hough_reference(sub, cfg))
     agrees = ref_spikes.tobytes() == snn.process(sub).tobytes()
     fast_rate = n_events / fast["seconds"]
     ref_rate = len(sub) / ref["seconds"]
