@@ -91,6 +91,16 @@ class CameraBound:
         """The camera this config is bound to (the DVS128 if none)."""
         return self.__dict__.get("_camera", DVS128)
 
+    @property
+    def sensor_width(self) -> int:
+        """The camera's width, px."""
+        return self.camera.width
+
+    @property
+    def sensor_height(self) -> int:
+        """The camera's height, px."""
+        return self.camera.height
+
     def on(self, camera: Camera | None):
         """A copy of this config bound to ``camera`` (None: this config as it is)."""
         if camera is None:

@@ -25,6 +25,7 @@ from eventkit.io.recording import Recording
 from eventkit.io.replayfile import ReplayWriter
 from eventkit.io.schema import GROUND_TRUTH, HEADMOTION, ROBOT, h5path
 from eventkit.perception.chain import GROUP_DTYPES, Perception, default_configs
+from eventkit.perception.stage import REPLAY_STAGES
 from pipelines.replay_windows import Read, detected, window_reads
 
 
@@ -117,12 +118,8 @@ class EventInput:
             self._rec.close()
 
 
-REPLAY_STAGES = ("snn", "pole", "depth", "headmotion", "control", "all")
-"""What ``--stage`` accepts, in order; each runs the stages before it. ``headmotion`` (the
-FFT analysis of the head's trajectory, from ground truth) is not part of the event chain."""
-
-_CHAIN_STAGE = {"snn": "snn", "pole": "pole", "depth": "depth", "headmotion": "depth",
-                "control": "control", "all": "control"}
+_CHAIN_STAGE = {"snn": "snn", "lines": "pole", "pole": "pole", "depth": "depth",
+                "headmotion": "depth", "control": "control", "all": "control"}
 
 
 def runs_headmotion(stage: str) -> bool:
@@ -137,7 +134,8 @@ def resolve_configs(sets: Sequence[str] = (), *, stage: str = "pole",
     the online loop did), then ``--stage``/``--slot-ms``/``--detector``, then ``--set``."""
     if stage not in REPLAY_STAGES:
         raise EventkitError(f"--stage {stage}: choose one of {', '.join(REPLAY_STAGES)}")
-    early = [f"perception.last_stage={_CHAIN_STAGE[stage]}"]
+    early = [f"perception.last_stage={_CHAIN_STAGE[stage]}",
+             f"perception.lines={str(stage in ('lines', 'all')).lower()}"]
     if slot_ms is not None:
         early += [f"pole.slot_ms={slot_ms}", f"framehough.slot_ms={slot_ms}"]
     if detector is not None:

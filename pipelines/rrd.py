@@ -140,13 +140,27 @@ _MODULE_RADIUS_M = 0.025
 """Module capsule radius (docs/simulator.md), for the body's points."""
 
 
-def _finite(t_us: np.ndarray, values: np.ndarray, t_limit: int | None):
-    """Seconds and values where the value is finite (and ``t <= t_limit``)."""
+def _finite(t_us: np.ndarray, values: np.ndarray, t_limit: int | None,
+            clip: tuple[float, float] | None = None):
+    """Seconds and values where the value is finite (and ``t <= t_limit``), values held
+    inside ``clip`` (an estimate of 1,000 m would flatten the truth's curve to a line)."""
     values = np.asarray(values, np.float64)
     keep = np.isfinite(values)
     if t_limit is not None:
         keep &= t_us <= t_limit
-    return t_us[keep] / 1e6, values[keep]
+    values = values[keep]
+    if clip is not None:
+        values = np.clip(values, *clip)
+    return t_us[keep] / 1e6, values
+
+
+DEPTH_CLIP_FACTOR = 1.5
+"""Depth estimates are plotted within 0 … this × the largest true depth (as Figure 7's
+axis), so that the truth's curve stays readable."""
+
+SHOWN_LINES = 4
+"""Lines drawn per polarity and slot from ``/lines``, strongest first (and the pole's
+edges, whatever their rank): more cannot be told apart at near range."""
 
 
 def _series(replay: ReplayTables, world: WorldTables,
@@ -156,16 +170,19 @@ def _series(replay: ReplayTables, world: WorldTables,
     if replay.pole is not None:
         out[ENTITY.width] = _finite(replay.pole["t"], replay.pole["width"], t_limit)
         out[ENTITY.column] = _finite(replay.pole["t"], replay.pole["offset"], t_limit)
+    truth = world.truth or {}
     if replay.depth is not None:
-        out[ENTITY.depth_paper] = _finite(replay.depth["t"], replay.depth["distance"], t_limit)
+        deepest = np.nanmax(truth["pole_depth"]) if len(truth.get("pole_depth", ())) else None
+        clip = None if deepest is None else (0.0, DEPTH_CLIP_FACTOR * float(deepest))
+        out[ENTITY.depth_paper] = _finite(replay.depth["t"], replay.depth["distance"], t_limit,
+                                          clip)
         out[ENTITY.depth_robust] = _finite(replay.depth["t"], replay.depth["distance_robust"],
-                                           t_limit)
+                                           t_limit, clip)
     if replay.control is not None:
         out[ENTITY.command] = _finite(replay.control["t"], replay.control["command"], t_limit)
     if world.online_control is not None:
         oc = world.online_control
         out[ENTITY.command_online] = _finite(oc["t"], oc["command"], t_limit)
-    truth = world.truth or {}
     for entity, key in ((ENTITY.width_truth, "pole_width_px"),
                         (ENTITY.column_truth, "pole_offset_px"),
                         (ENTITY.depth_truth, "pole_depth")):
@@ -347,6 +364,17 @@ def log_slot(rec: rr.RecordingStream, t_us: int, *, image: np.ndarray,
                 rr.Points3D(body, colors=colors, radii=_MODULE_RADIUS_M))
 
 
+def _shown_lines(rows: np.ndarray | None, t0: int, t1: int) -> np.ndarray | None:
+    """``(theta, rho, polarity)`` of the slot's ``/lines`` worth drawing: the
+    :data:`SHOWN_LINES` strongest of each polarity and the pole's edges; None without
+    ``/lines``."""
+    if rows is None:
+        return None
+    slot = rows[(rows["t"] > t0) & (rows["t"] <= t1)]
+    slot = slot[(slot["rank"] < SHOWN_LINES) | (slot["pole"] == 1)]
+    return np.stack([slot["theta"], slot["rho"], slot["polarity"]], axis=1).astype(np.float64)
+
+
 # --- the writer ----------------------------------------------------------------------------
 
 def _check_rrd_path(rrd_path: Path, force: bool) -> None:
@@ -460,7 +488,9 @@ def _log_slots(rec, recording_path, replay: ReplayTables, world: WorldTables,
                     "was not made from this recording (or with another SNN configuration)",
                     stacklevel=3)
                 warned = True
-            keys, _ = slot_lines(slot_spikes)
+            keys = _shown_lines(replay.lines, t0, t1)
+            if keys is None:  # no /lines: each spike's line
+                keys, _ = slot_lines(slot_spikes)
             lines, kept = _clip(keys[:, 0], keys[:, 1], width, height)
             pole = None
             if poles is not None:

@@ -29,6 +29,7 @@ from eventkit.io.schema import (
     DEPTH,
     FRAMEHOUGH,
     GROUND_TRUTH,
+    LINES,
     POLE,
     SCENE,
     SCENE_ATTR,
@@ -52,6 +53,8 @@ class ReplayTables:
         None when the replay has neither.
     pole, depth, control : structured ndarray or None
         The rows of ``/pole``, ``/depth``, ``/control``; None where the group is missing.
+    lines : structured ndarray or None
+        The rows of ``/lines`` (``--stage lines`` or ``all``), None where missing.
     pole_row : float
         Reference row of the pole's column ``l``, px (``pole.row`` of the replay's config).
     slot_ms : float
@@ -70,6 +73,7 @@ class ReplayTables:
     pole_row: float
     slot_ms: float
     snn: SNNConfig
+    lines: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,7 @@ def read_replay(replay_path: str | os.PathLike) -> ReplayTables:
         return ReplayTables(
             path=path, width=width, height=height, line_group=line_group,
             pole=replay.rows(POLE), depth=replay.rows(DEPTH), control=replay.rows(CONTROL),
+            lines=replay.rows(LINES),
             # pole.row null (or absent): the sensor's middle row, as PoleConfig.row_px
             pole_row=float(height / 2 if pole_cfg.get("row") is None else pole_cfg["row"]),
             slot_ms=float(pole_cfg.get("slot_ms", 50.0)),

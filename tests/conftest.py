@@ -73,13 +73,6 @@ def paper_runs(tmp_path_factory) -> dict:
     Built through the ``paper`` dataset suite, as ``eventkit dataset build paper`` does; about
     40 s of wall time each on the 2-core VM.
     """
-    from datasets.suites import suite
-    from recorders.loop import RecordConfig, record
+    from tests.fingerprint import record_paper
 
-    folder = tmp_path_factory.mktemp("paper")
-    runs = {}
-    for entry in suite("paper"):
-        path = folder / f"{entry.name}.h5"
-        config = RecordConfig(scene=entry.scene, seed=entry.seed, duration_s=entry.duration_s)
-        runs[entry.scene] = (path, record(config, path, progress=False))
-    return runs
+    return record_paper(tmp_path_factory.mktemp("paper"))

@@ -66,7 +66,9 @@ def paper_fingerprints(runs: dict, folder: Path) -> dict:
     return out
 
 
-def _record_paper(folder: Path) -> dict:
+def record_paper(folder: Path) -> dict:
+    """Both paper cases recorded into ``folder`` as ``dataset build paper`` does:
+    ``{scene: (path, result)}``."""
     from datasets.suites import suite
     from recorders.loop import RecordConfig, record
 
@@ -84,7 +86,7 @@ if __name__ == "__main__":
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     with tempfile.TemporaryDirectory() as tmp:
-        prints = paper_fingerprints(_record_paper(Path(tmp)), Path(tmp))
+        prints = paper_fingerprints(record_paper(Path(tmp)), Path(tmp))
     target = Path(sys.argv[1]) if len(sys.argv) > 1 else STORED
     target.write_text(json.dumps(prints, indent=1, sort_keys=True) + "\n")
     print(f"wrote {target}")

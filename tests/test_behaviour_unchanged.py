@@ -17,9 +17,11 @@ from tests.fingerprint import STORED, paper_fingerprints
 pytestmark = pytest.mark.slow
 
 ADDED = {"metrics": {"detector_module", "detector_class", "detector_version",
-                     "detector_params"}}
-"""What a later issue added on purpose (issue 24: the detector's provenance): new names,
-no changed value."""
+                     "detector_params"},
+         "replay": {f"lines/{name}" for name in ("t", "theta", "rho", "polarity", "support",
+                                                 "column", "velocity_px_s", "rank", "pole")}}
+"""What later issues added on purpose, new names with no changed value: the detector's
+provenance in the metrics (issue 24), the ``/lines`` group of ``--stage all`` (issue 23)."""
 
 
 @pytest.fixture(scope="module")

@@ -112,3 +112,36 @@ def test_provenance_names_module_class_and_params():
     p = provenance(SPEC, {"share": 0.6})
     assert p["module"] == "tests.plugins.column_peak" and p["name"] == "ColumnPeak"
     assert p["params"] == {"share": 0.6} and p["spec"] == SPEC
+
+
+def test_an_installed_entry_point_is_found_listed_and_versioned(tmp_path, short_recording):
+    # a package installed the usual way: its module and a dist-info with the entry point
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "colpeak.py").write_text(
+        "from tests.plugins.column_peak import ColumnPeak as Peak\n")
+    info = tmp_path / "colpeak-0.7.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: colpeak\nVersion: 0.7\n")
+    (info / "top_level.txt").write_text("colpeak\n")
+    (info / "entry_points.txt").write_text("[eventkit.detectors]\ncolumn-peak = colpeak:Peak\n")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), root]))
+    run = [sys.executable, "-m", "eventkit"]
+    helped = subprocess.run([*run, "replay", "--help"], env=env, capture_output=True,
+                            text=True, check=True).stdout
+    assert "installed:column-peak" in "".join(helped.split())  # argparse wraps at "-"
+    out = tmp_path / "r.replay.h5"
+    done = subprocess.run([*run, "replay", str(short_recording), "--detector", "column-peak",
+                           "--out", str(out)], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    import json
+
+    import h5py
+
+    with h5py.File(out) as h5:
+        made_by = json.loads(h5.attrs["detector"])
+    assert made_by["spec"] == "column-peak" and made_by["version"] == "0.7"
+    assert made_by["module"] == "tests.plugins.column_peak"  # where the class is defined

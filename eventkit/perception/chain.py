@@ -26,6 +26,7 @@ from eventkit.perception.control import (
 )
 from eventkit.perception.depth import DEPTH_DTYPE, DepthConfig, DepthEstimator
 from eventkit.perception.framehough import FRAME_LINE_DTYPE, FrameHough, FrameHoughConfig
+from eventkit.perception.lines import LINE_ROW_DTYPE
 from eventkit.perception.plugin import PluginPoles, is_plugin, provenance
 from eventkit.perception.pole.config import PoleConfig
 from eventkit.perception.pole.detector import POLE_DTYPE, PoleDetector
@@ -35,8 +36,8 @@ from eventkit.perception.stage import DETECTORS
 STAGES = ("snn", "pole", "depth", "control")
 """The chain's stages in order; running one runs all before it."""
 
-GROUP_DTYPES = {"snn": SPIKE_DTYPE, "framehough": FRAME_LINE_DTYPE, "pole": POLE_DTYPE,
-                "depth": DEPTH_DTYPE, "control": CONTROL_DTYPE}
+GROUP_DTYPES = {"snn": SPIKE_DTYPE, "framehough": FRAME_LINE_DTYPE, "lines": LINE_ROW_DTYPE,
+                "pole": POLE_DTYPE, "depth": DEPTH_DTYPE, "control": CONTROL_DTYPE}
 """Output group of each stage and the dtype of its rows."""
 
 
@@ -50,6 +51,10 @@ class PerceptionConfig:
     whose parameters are the ``detector`` section."""
     last_stage: str = "control"
     """Last stage to run (``snn``, ``pole``, ``depth``, ``control``)."""
+    lines: bool = False
+    """Also emit the lines the pole detector works from (group ``lines``,
+    :data:`~eventkit.perception.lines.LINE_ROW_DTYPE`; ``replay --stage lines`` and
+    ``all``)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.detector, str) or not self.detector:
@@ -111,8 +116,8 @@ class Perception:
             self._lines = (HoughSNN(self.configs["snn"], width=width, height=height)
                            if cfg.detector == "snn"
                            else FrameHough(self.configs["framehough"], camera=camera))
-            self._pole = (PoleDetector(self.configs["pole"], camera=camera) if depth >= 1
-                          else None)
+            self._pole = (PoleDetector(self.configs["pole"], camera=camera,
+                                       keep_lines=cfg.lines) if depth >= 1 else None)
         self._depth = (DepthEstimator(self.configs["depth"], camera=camera) if depth >= 2
                        else None)
         self._control = (Controller(self.configs["control"], camera=camera) if depth >= 3
@@ -128,9 +133,13 @@ class Perception:
     @property
     def groups(self) -> list[str]:
         """Output groups this chain writes, in order."""
+        cfg = self.configs["perception"]
         names = [self.detector_group, "pole", "depth", "control"]
-        n = STAGES.index(self.configs["perception"].last_stage) + 1
-        return [g for g in names[:max(n, 2 if self.plugin else 1)] if g is not None]
+        n = STAGES.index(cfg.last_stage) + 1
+        out = [g for g in names[:max(n, 2 if self.plugin else 1)] if g is not None]
+        if cfg.lines and not self.plugin and n >= 2:
+            out.insert(1, "lines")
+        return out
 
     def reset(self) -> None:
         """Reset every stage."""
@@ -181,6 +190,8 @@ class Perception:
             poles = self._pole.process(lines, until=until, events=events)
         if final:
             poles = np.concatenate([poles, self._pole.finish()])
+        if getattr(self._pole, "keep_lines", False):
+            out["lines"] = self._pole.take_lines()
         out["pole"] = poles
         if self._depth is None:
             return out

@@ -76,16 +76,6 @@ class FrameHoughConfig(CameraBound):
         """The time slot in integer µs."""
         return int(round(self.slot_ms * 1000))
 
-    @property
-    def sensor_width(self) -> int:
-        """The camera's width, px."""
-        return self.camera.width
-
-    @property
-    def sensor_height(self) -> int:
-        """The camera's height, px."""
-        return self.camera.height
-
 
 def opencv_to_hough(rho_cv, theta_cv_rad, n_rho: int = 180):
     """Convert OpenCV's ``(ρ', θ')`` to the paper's ``(θ, ρ)`` on the 1° / 1 px grid.

@@ -75,6 +75,55 @@ centred sums ``s_tt = Σ(t − t̄)²`` (µs²) and ``s_tr = Σ(t − t̄)(ρ �
 the drift of ``ρ`` over the slot is estimated."""
 
 
+LINE_ROW_DTYPE = np.dtype([("t", "<i8"), ("theta", "<f4"), ("rho", "<f4"), ("polarity", "i1"),
+                           ("support", "<f4"), ("column", "<f4"), ("velocity_px_s", "<f4"),
+                           ("rank", "u1"), ("pole", "u1")])
+"""dtype of a row of ``/lines`` (``--stage lines``): one line the pole detector worked from,
+per slot. ``t`` µs (the slot's end, as the pole's row), ``theta`` deg (0–180, 90 =
+vertical) and ``rho`` px, the means of its spikes (:data:`LINE_DTYPE`), ``polarity`` ±1,
+``support`` its spikes (or summed votes), ``column`` where it crosses the reference row, px,
+``velocity_px_s`` the drift of its ``rho`` over the slot (px/s, 0 when its spikes share one
+time), ``rank`` 0 for the strongest line of its polarity in the slot, 1 the next, ...,
+``pole`` 1 for the lines at the slot's pole edges (within 1.5 px of them), else 0."""
+
+POLE_EDGE_TOLERANCE_PX = 1.5
+"""A line is one of the pole's edges when it crosses the reference row this close to one."""
+
+
+def line_rows(lines_on: np.ndarray, lines_off: np.ndarray, t_end: int, row: float,
+              pole=None) -> np.ndarray:
+    """One slot's lines of both polarities as :data:`LINE_ROW_DTYPE` rows, strongest first.
+
+    ``pole`` is the slot's ``(theta, width, offset, ...)`` or None; the lines within
+    :data:`POLE_EDGE_TOLERANCE_PX` of its edges at ``row`` are marked.
+
+    Examples
+    --------
+    >>> on = np.zeros(2, LINE_DTYPE); on["theta"], on["rho"], on["support"] = 90, [40, 70], [9, 30]
+    >>> off = np.zeros(1, LINE_DTYPE); off["theta"], off["rho"], off["support"] = 90, 50, 20
+    >>> rows = line_rows(on, off, 50_000, 64.0, pole=(90.0, 10.0, 45.0))
+    >>> rows[["rho", "polarity", "rank", "pole"]].tolist()
+    [(70.0, 1, 0, 0), (40.0, 1, 1, 1), (50.0, -1, 0, 1)]
+    """
+    parts = []
+    for lines, sign in ((lines_on, 1), (lines_off, -1)):
+        lines = lines[np.argsort(-lines["support"], kind="stable")]
+        rows = np.zeros(len(lines), LINE_ROW_DTYPE)
+        rows["t"], rows["polarity"] = t_end, sign
+        for name in ("theta", "rho", "support"):
+            rows[name] = lines[name]
+        rows["column"] = line_column(lines["theta"], lines["rho"], row)
+        moving = lines["s_tt"] > 0
+        rows["velocity_px_s"][moving] = lines["s_tr"][moving] / lines["s_tt"][moving] * 1e6
+        rows["rank"] = np.minimum(np.arange(len(lines)), 255)
+        if pole is not None:
+            edges = np.array([pole[2] - pole[1] / 2, pole[2] + pole[1] / 2])
+            near = np.abs(rows["column"][:, None].astype(np.float64) - edges[None, :])
+            rows["pole"] = np.any(near <= POLE_EDGE_TOLERANCE_PX, axis=1)
+        parts.append(rows)
+    return np.concatenate(parts)
+
+
 def cluster_lines_reference(theta, rho, wt, rt, rr, min_support, max_lines) -> np.ndarray:
     """Greedy non-maximum suppression in (θ, ρ): each spike's line number, or −1.
 

@@ -29,7 +29,7 @@ from eventkit.errors import EventkitError
 from eventkit.events import EVENT_DTYPE, check_monotonic
 from eventkit.perception.pole.detector import POLE_DTYPE
 from eventkit.perception.slots import advance, check_not_before
-from eventkit.perception.stage import DETECTORS, installed_detectors
+from eventkit.perception.stage import DETECTORS, ENTRY_POINT_GROUP, installed_detectors
 
 
 class PluginError(EventkitError):
@@ -95,16 +95,25 @@ def provenance(spec: str, params: Mapping[str, Any]) -> dict[str, Any]:
                 "params": dict(params)}
     factory = load_detector(spec)
     module = getattr(factory, "__module__", "") or ""
-    try:
-        dist = importlib.metadata.packages_distributions().get(module.split(".")[0], [])
-        version = importlib.metadata.version(dist[0]) if dist else ""
-    except importlib.metadata.PackageNotFoundError:
-        version = ""
-    version = version or str(getattr(importlib.import_module(module), "__version__", "")
-                             if module else "")
     return {"spec": spec, "module": module,
             "name": getattr(factory, "__qualname__", getattr(factory, "__name__", "")),
-            "version": version, "params": dict(params)}
+            "version": _version(spec, module), "params": dict(params)}
+
+
+def _version(spec: str, module: str) -> str:
+    """The version of what ``spec`` names: the distribution that offers the entry point,
+    else the one that holds the spec's module, else that module's ``__version__``."""
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name == spec and ep.dist is not None:
+            return str(ep.dist.version)
+    named = spec.partition(":")[0] if ":" in spec else module
+    try:
+        dists = importlib.metadata.packages_distributions().get(named.split(".")[0], [])
+        if dists:
+            return importlib.metadata.version(dists[0])
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    return str(getattr(importlib.import_module(named), "__version__", "")) if named else ""
 
 
 def _answer_row(answer: Any, spec: str, t_end: int) -> tuple | None:

@@ -24,9 +24,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
-REPLAY_STAGES = ("snn", "pole", "depth", "headmotion", "control", "all")
-"""What ``--stage`` accepts, in order; each runs the stages before it. ``headmotion`` (the
-FFT analysis of the head's trajectory, from ground truth) is not part of the event chain."""
+REPLAY_STAGES = ("snn", "lines", "pole", "depth", "headmotion", "control", "all")
+"""What ``--stage`` accepts, in order; each runs the stages before it. ``lines`` writes the
+lines the pole detector works from (and its poles); ``headmotion`` (the FFT analysis of the
+head's trajectory, from ground truth) is not part of the event chain; ``all`` is every
+stage, ``lines`` included."""
 
 DETECTORS = ("snn", "opencv")
 """The built-in detectors: the spiking network or OpenCV's HoughLines (then the pole

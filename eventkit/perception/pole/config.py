@@ -208,16 +208,6 @@ class PoleConfig(CameraBound):
                 raise ConfigError(f"pole.{name}={getattr(self, name)!r}: must lie in [0, 1]")
 
     @property
-    def sensor_width(self) -> int:
-        """The camera's width, px (robust method: the pole's centre must lie inside)."""
-        return self.camera.width
-
-    @property
-    def sensor_height(self) -> int:
-        """The camera's height, px."""
-        return self.camera.height
-
-    @property
     def row_px(self) -> float:
         """:attr:`row`, or the camera's middle row where it is None."""
         return float(self.camera.height / 2 if self.row is None else self.row)

@@ -31,10 +31,10 @@ import numpy as np
 from eventkit.camera import Camera
 from eventkit.errors import EventkitError
 from eventkit.events import check_monotonic
-from eventkit.perception.lines import line_column
+from eventkit.perception.lines import LINE_ROW_DTYPE, line_column, line_rows
 from eventkit.perception.pole.config import PoleConfig
 from eventkit.perception.pole.robust import Track, event_columns
-from eventkit.perception.pole.target import robust_pole, robust_pole_reference
+from eventkit.perception.pole.target import robust_pole, robust_pole_reference, slot_lines
 from eventkit.perception.slots import advance, check_not_before, slot_runs
 
 POLE_DTYPE = np.dtype([("t", "<i8"), ("theta", "<f4"), ("width", "<f4"), ("offset", "<f4"),
@@ -174,6 +174,9 @@ class PoleState:
     """Robust method: the pole's track across slots."""
     events: list = field(default_factory=list)
     """Copies of the events not yet used by a closed slot (robust method's refinement)."""
+    lines: list = field(default_factory=list)
+    """With ``keep_lines``: the closed slots' lines (:data:`LINE_ROW_DTYPE` arrays) not yet
+    taken by :meth:`PoleDetector.take_lines`."""
 
 
 class PoleDetector:
@@ -184,6 +187,8 @@ class PoleDetector:
     config : PoleConfig, optional
     camera : Camera, optional
         The sensor (size, field of view); by default the config's (the DVS128).
+    keep_lines : bool, optional
+        Also keep each closed slot's lines (:meth:`take_lines`, the ``/lines`` group).
     reference : bool, optional
         Run the robust method's plain NumPy/Python reference (:func:`robust_pole_reference`) rather
         than its kernels (:func:`eventkit.perception.pole.target.robust_pole`); the poles are
@@ -208,9 +213,10 @@ class PoleDetector:
     """
 
     def __init__(self, config: PoleConfig | None = None, *, camera: Camera | None = None,
-                 reference: bool = False):
+                 reference: bool = False, keep_lines: bool = False):
         self.config = (config if config is not None else PoleConfig()).on(camera)
         self.reference = reference
+        self.keep_lines = keep_lines
         self.reset()
 
     def reset(self) -> None:
@@ -304,12 +310,18 @@ class PoleDetector:
         cfg = self.config
         sp = st.pending[0] if len(st.pending) == 1 else np.concatenate(st.pending)
         st.pending = []
+        lines = [] if self.keep_lines else None
         if cfg.method == "paper":
             pole = paper_pole(sp["theta"], sp["rho"], sp["polarity"],
                               max_dtheta_deg=cfg.max_dtheta_deg,
                               min_width_px=cfg.min_width_px, row=cfg.row_px)
+            if lines is not None:
+                lines.append(self._paper_lines(sp))
         else:
-            pole, st.track = self._robust(sp)
+            pole, st.track = self._robust(sp, lines)
+        if lines:
+            st.lines.append(line_rows(*lines[0], (st.slot + 1) * cfg.slot_us, cfg.row_px,
+                                      pole))
         rec = np.empty(0 if pole is None else 1, POLE_DTYPE)
         if pole is not None:
             rec["t"] = (st.slot + 1) * cfg.slot_us
@@ -317,7 +329,23 @@ class PoleDetector:
             rec["edges"] = pole[3] if len(pole) > 3 else 2
         return rec
 
-    def _robust(self, sp: np.ndarray):
+    def take_lines(self) -> np.ndarray:
+        """The lines of the slots closed since the last call (``keep_lines``), in time
+        order: :data:`~eventkit.perception.lines.LINE_ROW_DTYPE` rows."""
+        out = (np.concatenate(self.state.lines) if self.state.lines
+               else np.empty(0, LINE_ROW_DTYPE))
+        self.state.lines = []
+        return out
+
+    def _paper_lines(self, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The lines the robust method would cluster from ``sp`` (the paper's rule pairs
+        spikes, not lines; ``/lines`` shows the same clusters for both methods)."""
+        t = sp["t"] - self.state.slot * self.config.slot_us
+        on = sp["polarity"] > 0
+        return tuple(slot_lines(sp["theta"][m].astype(np.int64), sp["rho"][m].astype(np.int64),
+                                t[m], np.ones(int(m.sum())), self.config) for m in (on, ~on))
+
+    def _robust(self, sp: np.ndarray, lines: list | None = None):
         """The robust method on the open slot's spikes ``sp``: (pole or None, track)."""
         st, cfg = self.state, self.config
         weight = sp["votes"].astype(np.float64) if "votes" in sp.dtype.names else None
@@ -325,11 +353,12 @@ class PoleDetector:
         ev = self._slot_event_rows()
         events = None if ev is None else (ev["x"], ev["y"], ev["t"], ev["p"])
         if self.reference:
-            return robust_pole_reference(sp["theta"].astype(np.int64), sp["rho"].astype(np.int64),
-                               sp["t"] - start, sp["polarity"], cfg, st.track, st.slot, weight,
-                               None if events is None else event_columns(events, start))
-        return robust_pole(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg,
-                                st.track, st.slot, weight, events, t0=start, events_t0=start)
+            return robust_pole_reference(
+                sp["theta"].astype(np.int64), sp["rho"].astype(np.int64), sp["t"] - start,
+                sp["polarity"], cfg, st.track, st.slot, weight,
+                None if events is None else event_columns(events, start), lines_out=lines)
+        return robust_pole(sp["theta"], sp["rho"], sp["t"], sp["polarity"], cfg, st.track,
+                           st.slot, weight, events, t0=start, events_t0=start, lines_out=lines)
 
     def _slot_event_rows(self):
         """The open slot's events (rows of the stored ones), or None."""

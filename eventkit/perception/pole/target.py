@@ -420,7 +420,7 @@ def slot_lines(theta, rho, t, weight, cfg: PoleConfig) -> np.ndarray:
 
 
 def robust_pole_reference(theta, rho, t, polarity, cfg: PoleConfig, track: Track | None,
-                          slot: int, weight=None, events=None):
+                          slot: int, weight=None, events=None, *, lines_out=None):
     """The robust method's pole for one slot and the track after it (the reference: lines
     and candidates by NumPy).
 
@@ -433,6 +433,8 @@ def robust_pole_reference(theta, rho, t, polarity, cfg: PoleConfig, track: Track
     events : tuple (x, y, t, on) of (M,) ndarrays, optional
         The slot's events (``t`` µs from the slot's start), to refine the chosen pair
         (:func:`eventkit.perception.pole.refine.refine_pair`) and to measure edges' extents.
+    lines_out : list, optional
+        Receives the slot's ``(ON lines, OFF lines)`` (:data:`LINE_DTYPE`), for ``/lines``.
 
     Returns
     -------
@@ -443,6 +445,8 @@ def robust_pole_reference(theta, rho, t, polarity, cfg: PoleConfig, track: Track
     wt = np.ones(theta.size) if weight is None else weight
     lines_p = slot_lines(theta[pos], rho[pos], t[pos], wt[pos], cfg)
     lines_m = slot_lines(theta[~pos], rho[~pos], t[~pos], wt[~pos], cfg)
+    if lines_out is not None:
+        lines_out.append((lines_p.copy(), lines_m.copy()))
     cand = pair_candidates(lines_p, lines_m, cfg)
     return decide(lines_p, lines_m, cand, cfg, track, slot, events)
 
@@ -461,7 +465,8 @@ def _as_lines(arr: np.ndarray) -> np.ndarray:
 
 
 def robust_pole(theta, rho, t, polarity, cfg: PoleConfig, track: Track | None,
-                slot: int, weight=None, events=None, *, t0: int = 0, events_t0: int = 0):
+                slot: int, weight=None, events=None, *, t0: int = 0, events_t0: int = 0,
+                lines_out=None):
     """:func:`robust_pole_reference` with the lines and candidates of
     :mod:`eventkit.perception.pole._robust_kernel`:
     the same pole and track, bit for bit.
@@ -475,8 +480,12 @@ def robust_pole(theta, rho, t, polarity, cfg: PoleConfig, track: Track | None,
         events = event_columns(events, events_t0)
     if (weight is not None and not _exact(weight)) or not kernels_match_numpy():
         return robust_pole_reference(np.asarray(theta, np.int64), np.asarray(rho, np.int64),
-                           np.asarray(t) - t0, polarity, cfg, track, slot, weight, events)
+                                     np.asarray(t) - t0, polarity, cfg, track, slot, weight,
+                                     events, lines_out=lines_out)
     lp, lm, cand = K.slot_candidates_kernel(theta, rho, t, polarity,
                                             _NO_WEIGHT if weight is None else weight, t0,
                                             kernel_params(cfg))
-    return decide(_as_lines(lp), _as_lines(lm), cand, cfg, track, slot, events)
+    lp, lm = _as_lines(lp), _as_lines(lm)
+    if lines_out is not None:
+        lines_out.append((lp.copy(), lm.copy()))
+    return decide(lp, lm, cand, cfg, track, slot, events)
