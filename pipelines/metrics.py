@@ -34,14 +34,7 @@ from eventkit.io.recording import Recording
 from eventkit.io.replayfile import ReplayFile, group_columns, plain
 from eventkit.io.schema import CONTROL, DEPTH, GROUND_TRUTH, HEADMOTION, POLE, SCENE, h5path, online
 from pipelines.headmotion import gait_frequency_hz, headmotion_group
-from pipelines.pole_metrics import (  # noqa: F401  (re-exported: the metrics' one namespace)
-    MIN_WIDTH_IN_VIEW_PX,
-    in_view,
-    pole_detection,
-    pole_errors,
-    pole_good,
-    truth_at,
-)
+from pipelines.pole_metrics import pole_detection, pole_errors, pole_good, truth_at
 
 APPROACH_M = (0.5, 2.5)
 """The approach: true depth within this range, m (the depth accuracy tests' range)."""

@@ -121,3 +121,16 @@ def test_summary_ends_with_the_core_speeds_of_each_group():
     assert text[-1] == ("Core speeds (`eventkit.benchmarks.core_speeds`: M iterations/s of a "
                         "pure-Python loop on each core, before → after each group): "
                         "io 12.0/13.0 → 12.0/6.5, record 7.0 → 6.5.")
+
+
+def test_the_network_is_timed_per_sensor_size_in_interleaved_rounds():
+    from eventkit.benchmarks import _summary_line
+    from eventkit.benchmarks.snn import SENSORS, sensor_rows
+
+    rows = sensor_rows(5_000, repeats=2)
+    assert [r["implementation"] for r in rows] == [f"numba {w}x{h}" for w, h in SENSORS]
+    assert [r["n_rho"] for r in rows] == [180, 299, 432, 799]
+    assert rows[0]["ratio_vs_128"] == 1.0 and all(len(r["all_seconds"]) == 2 for r in rows)
+    # the potentials: one int32 per neuron and the dummy cell (no refractory period)
+    assert [r["state_bytes"] for r in rows] == [4 * (180 * r["n_rho"] + 1) for r in rows]
+    assert "rho 1..799" in _summary_line(rows[-1])[0]

@@ -17,15 +17,11 @@ from pipelines.metrics import (
     command_switches,
     depth_errors,
     headmotion_metrics,
-    in_view,
     metrics_table,
-    pole_detection,
-    pole_errors,
-    pole_good,
     recording_metrics,
-    truth_at,
     write_table,
 )
+from pipelines.pole_metrics import in_view, pole_detection, pole_errors, pole_good, truth_at
 
 SLOT = 50_000
 

@@ -163,6 +163,13 @@ def _summary_line(row: dict) -> tuple[str, str] | None:
         rate = row["events_per_s"] / 1e6
         spread = _spread(row, rate, ".1f", rate=True)
         return f"I/O: {row['measure']}", f"{rate:.1f} M events/s" + _rounds_note(row, spread)
+    if b == "snn" and "ratio_vs_128" in row:
+        rate = row["events_per_s"] / 1e6
+        return (f"Hough: {row['implementation']} (rho 1..{row['n_rho']})",
+                f"{rate:.3g} M events/s, {row['ratio_vs_128']:.2f}x the DVS128's time "
+                f"(median of {row['rounds']} interleaved rounds); state "
+                f"{row['state_bytes'] / 2**20:.2f} MiB, "
+                f"tables {row['table_bytes'] / 2**20:.1f} MiB")
     if b == "snn":
         rate = row["events_per_s"] / 1e6
         spread = _spread(row, rate, ".3g", rate=True)

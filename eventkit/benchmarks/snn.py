@@ -1,4 +1,5 @@
-"""Benchmark of the Hough network: the numba kernel against the plain-Python reference."""
+"""Benchmark of the Hough network: the numba kernel against the plain-Python reference, and
+its speed and memory per sensor size."""
 
 from __future__ import annotations
 
@@ -54,7 +55,8 @@ def run(n_events: int = 2_000_000, *, seed: int = 0, reference_events: int = 20_
     fast_rate = n_events / fast["seconds"]
     ref_rate = len(sub) / ref["seconds"]
     base = {"benchmark": "snn", "state_bytes": snn.state_nbytes, "agrees": bool(agrees)}
-    return _opencv_row(events, ref_rate, repeats) + [
+    return _opencv_row(events, ref_rate, repeats) + sensor_rows(
+        max(n_events // 2, 1000), seed=seed, repeats=max(repeats, 3), config=cfg) + [
         base | fast | {"implementation": "numba", "events": n_events,
                        "events_per_s": fast_rate, "spikes": int(len(fast_spikes)),
                        "table_bytes": snn.table_nbytes,
@@ -63,6 +65,50 @@ def run(n_events: int = 2_000_000, *, seed: int = 0, reference_events: int = 20_
                       "events_per_s": ref_rate, "spikes": int(len(ref_spikes)),
                       "table_bytes": 0, "speedup_vs_reference": 1.0},
     ]
+
+
+SENSORS = ((128, 128), (240, 180), (346, 260), (640, 480))
+"""The sensor sizes :func:`sensor_rows` times: DVS128, DAVIS240, DAVIS346, Prophesee VGA."""
+
+
+def sensor_rows(n_events: int = 1_000_000, *, seed: int = 0, repeats: int = 5,
+                config: SNNConfig | None = None) -> list[dict]:
+    """The network's speed and memory per sensor size, in interleaved rounds.
+
+    Each size gets the same kind of stream (:func:`~eventkit.synthetic.moving_edges_with_noise`
+    on that sensor, ``n_events`` events); round ``r`` runs every size once, in order, so a
+    change of the machine's speed during the run touches all sizes alike. ``ratio_vs_128`` is
+    the median over rounds of this size's time over the DVS128's in the same round.
+
+    Returns
+    -------
+    rows : list of dict
+        One per size: ``implementation`` (``numba WxH``), ``n_rho``, ``state_bytes``,
+        ``table_bytes``, ``seconds`` (median), ``seconds_min``, ``seconds_max``,
+        ``events_per_s``, ``ratio_vs_128``.
+    """
+    cfg = SNNConfig() if config is None else config
+    streams = {size: moving_edges_with_noise(n_events, noise_fraction=0.1, width=size[0],
+                                             height=size[1], rng=seed) for size in SENSORS}
+    for (w, h), ev in streams.items():
+        HoughSNN(cfg, width=w, height=h).process(ev[:1000])  # tables and kernels, untimed
+    times = {size: [] for size in SENSORS}
+    for _ in range(repeats):
+        for (w, h), ev in streams.items():
+            start = time.perf_counter()
+            HoughSNN(cfg, width=w, height=h).process(ev)
+            times[(w, h)].append(time.perf_counter() - start)
+    rows = []
+    for (w, h), ts in times.items():
+        snn = HoughSNN(cfg, width=w, height=h)
+        ratios = [a / b for a, b in zip(ts, times[SENSORS[0]], strict=True)]
+        rows.append({"benchmark": "snn", "implementation": f"numba {w}x{h}", "events": n_events,
+                     "n_rho": snn.n_rho, "state_bytes": snn.state_nbytes,
+                     "table_bytes": snn.table_nbytes, "seconds": statistics.median(ts),
+                     "seconds_min": min(ts), "seconds_max": max(ts), "rounds": repeats,
+                     "all_seconds": ts, "events_per_s": n_events / statistics.median(ts),
+                     "ratio_vs_128": statistics.median(ratios)})
+    return rows
 
 
 def _opencv_row(events, ref_rate: float, repeats: int) -> list[dict]:

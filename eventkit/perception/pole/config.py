@@ -132,6 +132,10 @@ class PoleConfig(CameraBound):
     """Robust, first lock: of the pole-like pairs, those whose weaker edge covers at least
     this share of the tallest one's image rows compete, nearest the centre first (ours: a
     pole spans the view; a box or a short cylinder behind it does not)."""
+    acquire_extent_edge: str = "weaker"
+    """Robust, first lock: whose rows measure a pair's extent, ``weaker`` (the edge with
+    fewer) or ``stronger`` (a bright pole's shaded side may make only a short edge; its lit
+    side spans the pole's height)."""
     confirm_by_acquisition: bool = True
     """Robust: a tentative track is confirmed only by pairs the first-lock rule picks
     (ours); otherwise by any pair consistent with it."""
@@ -176,6 +180,9 @@ class PoleConfig(CameraBound):
             )
         if not (self.min_width_px >= 0 and math.isfinite(self.min_width_px)):
             raise ConfigError(f"pole.min_width_px={self.min_width_px!r}: must be >= 0")
+        if self.acquire_extent_edge not in ("weaker", "stronger"):
+            raise ConfigError(f"pole.acquire_extent_edge={self.acquire_extent_edge!r}: "
+                              "expected 'weaker' or 'stronger'")
         if self.method not in METHODS:
             raise ConfigError(f"pole.method={self.method!r}: expected one of {METHODS}")
         if self.row is not None and not (isinstance(self.row, int | float | np.number)

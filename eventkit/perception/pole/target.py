@@ -217,11 +217,13 @@ def edge_extents(events, columns, theta, t_mid, vel_px_per_us, on: bool,
 
 
 def extents(cand: np.ndarray, idx: np.ndarray, events, cfg: PoleConfig) -> np.ndarray:
-    """The weaker edge's :func:`edge_extents` of each candidate ``idx``."""
+    """The weaker (or, with ``acquire_extent_edge="stronger"``, the stronger) edge's
+    :func:`edge_extents` of each candidate ``idx``."""
     c = cand[idx]
     args = (c[:, C_TH], c[:, C_TMID], c[:, C_VEL] / cfg.slot_us)
-    return np.minimum(edge_extents(events, c[:, C_CON], *args, True, cfg),
-                      edge_extents(events, c[:, C_COFF], *args, False, cfg))
+    pick = np.maximum if cfg.acquire_extent_edge == "stronger" else np.minimum
+    return pick(edge_extents(events, c[:, C_CON], *args, True, cfg),
+                edge_extents(events, c[:, C_COFF], *args, False, cfg))
 
 
 def acquire(cand: np.ndarray, lines_p: np.ndarray, lines_m: np.ndarray, events,
