@@ -134,3 +134,19 @@ def test_the_network_is_timed_per_sensor_size_in_interleaved_rounds():
     # the potentials: one int32 per neuron and the dummy cell (no refractory period)
     assert [r["state_bytes"] for r in rows] == [4 * (180 * r["n_rho"] + 1) for r in rows]
     assert "rho 1..799" in _summary_line(rows[-1])[0]
+
+
+def test_the_network_is_timed_against_a_plain_kernel_of_algorithm_1():
+    from eventkit.benchmarks import _summary_line
+    from eventkit.benchmarks.snn import plain_hough, plain_rows
+    from eventkit.perception.snn import HoughSNN, hough_reference
+    from eventkit.synthetic import moving_edges_with_noise
+
+    events = moving_edges_with_noise(3_000, noise_fraction=0.1, rng=1)
+    # the yardstick does Algorithm 1's work: its spikes are the network's, to float rounding
+    n_plain = plain_hough(events)[0]
+    assert abs(n_plain - len(hough_reference(events))) <= 0.01 * n_plain + 2
+    [row] = plain_rows(events, repeats=2)
+    assert row["network_spikes"] == len(HoughSNN().process(events))
+    assert row["network_speedup_min"] <= row["network_speedup"] <= row["network_speedup_max"]
+    assert "plain numba Algorithm 1" in _summary_line(row)[0]

@@ -510,3 +510,16 @@ def test_sparklers_matches_faery_and_the_reference(shared_data, run_cli):
     summary = json.loads(out)
     assert status == 0 and summary["extra"]["skipped_words"]["others"] == 0
     assert summary["extra"]["decoded"]["events"] == summary["events"] == 521_252
+
+
+def test_convert_keeps_what_the_decoder_counted(shared_data, tmp_path):
+    # the counts are complete only once the stream is read: convert stores them at its end
+    from eventkit.io.convert import convert
+    from eventkit.io.recording import Recording
+
+    out = tmp_path / "sparklers.h5"
+    convert(shared_data / "prophesee_sparklers_evt2.raw", out, progress=False)
+    with Recording(out) as rec:
+        imported, n = rec.config["import"], len(rec)
+    assert imported["decoded"]["events"] == 521_252 == n
+    assert set(imported["skipped_words"]) >= {"others", "continued"}

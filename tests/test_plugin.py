@@ -145,3 +145,30 @@ def test_an_installed_entry_point_is_found_listed_and_versioned(tmp_path, short_
         made_by = json.loads(h5.attrs["detector"])
     assert made_by["spec"] == "column-peak" and made_by["version"] == "0.7"
     assert made_by["module"] == "tests.plugins.column_peak"  # where the class is defined
+
+
+@pytest.mark.parametrize("spec, sets, words", [
+    ("tests.plugins.column_peak:Broken", ["detector.mode=raise"],
+     "slot ending at 150000 us: detect() raised RuntimeError: lost my marbles"),
+    ("tests.plugins.column_peak:Broken", [], "returned list"),
+    ("no_such_module:Pole", [], "cannot import no_such_module"),
+    ("tests.plugins.column_peak:ColumnPeak", ["detector.bogus=1"], "unexpected keyword"),
+])
+def test_a_broken_plugin_in_replay_is_one_line_and_leaves_nothing(short_recording, tmp_path,
+                                                                  run_cli, spec, sets, words):
+    out = tmp_path / "broken.replay.h5"
+    args = [a for s in sets for a in ("--set", s)]
+    status, _, err = run_cli("replay", short_recording, "--detector", spec, *args,
+                             "--out", out)
+    assert status == 2 and err.count("\n") == 1 and err.startswith("eventkit: error: ")
+    assert words in err and spec in err
+    assert list(tmp_path.iterdir()) == []  # nothing under the final name, no .partial
+
+
+def test_a_plugin_that_raises_in_the_closed_loop_leaves_no_recording(tmp_path, run_cli):
+    out = tmp_path / "r.h5"
+    status, _, err = run_cli("record", "--duration", 2, "--out", out, "--detector",
+                             "tests.plugins.column_peak:Broken", "--set", "detector.mode=raise")
+    assert status == 2 and err.count("\n") == 1
+    assert "slot ending at 150000 us" in err and "lost my marbles" in err
+    assert list(tmp_path.iterdir()) == []

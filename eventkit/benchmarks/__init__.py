@@ -163,6 +163,12 @@ def _summary_line(row: dict) -> tuple[str, str] | None:
         rate = row["events_per_s"] / 1e6
         spread = _spread(row, rate, ".1f", rate=True)
         return f"I/O: {row['measure']}", f"{rate:.1f} M events/s" + _rounds_note(row, spread)
+    if b == "snn" and "network_speedup" in row:
+        return (f"Hough: {row['implementation']} ({row['spikes']:,} spikes, the network "
+                f"{row['network_spikes']:,})",
+                f"{row['events_per_s'] / 1e6:.3g} M events/s; the network "
+                f"{row['network_speedup']:.2f}x as fast ({row['network_speedup_min']:.2f}–"
+                f"{row['network_speedup_max']:.2f}, {row['rounds']} interleaved rounds)")
     if b == "snn" and "ratio_vs_128" in row:
         rate = row["events_per_s"] / 1e6
         return (f"Hough: {row['implementation']} (rho 1..{row['n_rho']})",

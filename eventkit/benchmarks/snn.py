@@ -6,8 +6,11 @@ from __future__ import annotations
 import statistics
 import time
 
+import numpy as np
+
+from eventkit.benchmarks._plain_kernel import plain_hough_kernel
 from eventkit.perception.framehough import FrameHough
-from eventkit.perception.snn import HoughSNN, SNNConfig, hough_reference
+from eventkit.perception.snn import HoughSNN, SNNConfig, hough_reference, rho_count
 from eventkit.synthetic import moving_edges_with_noise
 
 
@@ -55,7 +58,8 @@ def run(n_events: int = 2_000_000, *, seed: int = 0, reference_events: int = 20_
     fast_rate = n_events / fast["seconds"]
     ref_rate = len(sub) / ref["seconds"]
     base = {"benchmark": "snn", "state_bytes": snn.state_nbytes, "agrees": bool(agrees)}
-    return _opencv_row(events, ref_rate, repeats) + sensor_rows(
+    return _opencv_row(events, ref_rate, repeats) + plain_rows(
+        events, repeats=max(repeats, 5), config=cfg) + sensor_rows(
         max(n_events // 2, 1000), seed=seed, repeats=max(repeats, 3), config=cfg) + [
         base | fast | {"implementation": "numba", "events": n_events,
                        "events_per_s": fast_rate, "spikes": int(len(fast_spikes)),
@@ -109,6 +113,52 @@ def sensor_rows(n_events: int = 1_000_000, *, seed: int = 0, repeats: int = 5,
                      "all_seconds": ts, "events_per_s": n_events / statistics.median(ts),
                      "ratio_vs_128": statistics.median(ratios)})
     return rows
+
+
+def plain_hough(events: np.ndarray, config=None, *, width: int = 128,
+                height: int = 128) -> tuple[int, int]:
+    """:func:`~eventkit.benchmarks._plain_kernel.plain_hough_kernel` of an event array, with
+    ``config``'s threshold, leak and
+    inhibition (:class:`~eventkit.perception.snn.SNNConfig`, the paper's by default).
+
+    Examples
+    --------
+    >>> from eventkit.events import make_events
+    >>> ev = make_events([0] * 40, [40] * 40, [0] * 40, [1] * 40)
+    >>> plain_hough(ev)[0]                 # as HoughSNN: 40 ON inputs at one pixel, 45 spikes
+    45
+    """
+    cfg = SNNConfig() if config is None else config
+    return plain_hough_kernel(events["t"], events["x"], events["y"], events["p"],
+                              rho_count(width, height), float(cfg.threshold),
+                              float(cfg.decay_per_ms) / 1000.0, int(cfg.inhibition))
+
+
+def plain_rows(events, *, repeats: int = 5, config: SNNConfig | None = None) -> list[dict]:
+    """The network against a plain numba kernel of Algorithm 1
+    (:func:`plain_hough`), in interleaved rounds on the
+    same events (network, plain, network, plain, ...): ``network_speedup`` is the median
+    over rounds of the plain kernel's time over the network's in the same round."""
+    cfg = SNNConfig() if config is None else config
+    plain_hough(events[:1000], cfg)  # compile / load the cache, untimed
+    HoughSNN(cfg).process(events[:1000])
+    net, plain, spikes = [], [], (0, 0)
+    for _ in range(repeats):
+        start = time.perf_counter()
+        n_net = len(HoughSNN(cfg).process(events))
+        net.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        n_plain = plain_hough(events, cfg)[0]
+        plain.append(time.perf_counter() - start)
+        spikes = (n_net, n_plain)
+    speedups = [b / a for a, b in zip(net, plain, strict=True)]
+    return [{"benchmark": "snn", "implementation": "plain numba Algorithm 1",
+             "events": len(events), "seconds": statistics.median(plain),
+             "seconds_min": min(plain), "seconds_max": max(plain), "rounds": repeats,
+             "all_seconds": plain, "events_per_s": len(events) / statistics.median(plain),
+             "spikes": int(spikes[1]), "network_spikes": int(spikes[0]),
+             "network_speedup": statistics.median(speedups),
+             "network_speedup_min": min(speedups), "network_speedup_max": max(speedups)}]
 
 
 def _opencv_row(events, ref_rate: float, repeats: int) -> list[dict]:

@@ -99,4 +99,5 @@ def convert(src: str | os.PathLike, out: str | os.PathLike, *, format: str = "au
         for chunk in chunks:
             writer.append(chunk)
             bar.update(len(chunk))
+        writer.update_config({"import": source.extra})  # complete only once it is all read
     return ConvertResult(out, source.format, writer.n_events, source.width, source.height)

@@ -17,6 +17,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import sys
@@ -187,6 +188,12 @@ class RecordingWriter(KeepOnSuccess):
     def append_group(self, group: str, **columns: np.ndarray) -> None:
         """Append rows to datasets of another group (``robot``, ``ground_truth``, ...)."""
         self.out.append_columns(group, columns)
+
+    def update_config(self, sections: Mapping[str, Any]) -> None:
+        """Replace sections of the stored ``config`` with what is known only at the end of
+        the stream (an importer's counts of the words it skipped, say)."""
+        self.meta = dataclasses.replace(self.meta, config={**self.meta.config, **sections})
+        self.out.h5.attrs.update(self.meta.to_attrs())
 
     def set_attrs(self, group: str, **attrs: Any) -> None:
         """Set attributes on a group (created if needed); ``/`` is the root."""
