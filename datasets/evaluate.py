@@ -17,8 +17,8 @@ from pathlib import Path
 import pandas as pd
 
 from eventkit.io.recording import Recording
-from pipelines.batch import _table, recordings_in, replay_many
-from pipelines.executors import Task, run_tasks
+from pipelines.batch import recordings_in, replay_many, results_table
+from pipelines.executors import Task, TaskResult, run_tasks
 
 AS_RECORDED = "as recorded"
 """The name of the run without ``--detector``: each recording's own configuration."""
@@ -96,21 +96,16 @@ def _closed_loop(paths: Sequence[Path], spec: str | None, out_dir: Path, *, exec
                                            scheduler=scheduler, progress=progress,
                                            desc="record")}
     rows = [_scored(t, results.get(str(t))) for t in targets]
-    return _table(rows)
+    return results_table(rows)
 
 
-class _Row:
-    """A row in the shape of :func:`pipelines.batch._table`'s task results."""
-
-    def __init__(self, key, ok, value, error):
-        self.key, self.ok, self.value, self.error = key, ok, value, error
-
-
-def _scored(target: Path, result) -> _Row:
+def _scored(target: Path, result: TaskResult | None) -> TaskResult:
+    """The recording's row (what the robot did online), or the recording task's failure;
+    ``None``: it was complete already (``resume``)."""
     from pipelines.metrics import recording_metrics
 
     if result is not None and not result.ok:
-        return _Row(str(target), False, None, result.error)
+        return result
     row = {"file": target.name, "output": str(target), "status": "ok"}
     row |= {k: v for k, v in recording_metrics(target, None).items() if k != "file"}
-    return _Row(str(target), True, row, None)
+    return TaskResult(str(target), True, row, None, 0.0)

@@ -22,8 +22,28 @@ from eventkit.errors import EventkitError, os_error_text, printable
 EXIT_USAGE = 2
 
 
+INSTALLED = "<installed detectors>"
+"""Stands in a help text for the installed ``eventkit.detectors`` entry points: they are
+looked up only when a help is printed (the scan costs every command ~40 ms)."""
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    def _get_help_string(self, action) -> str:
+        text = super()._get_help_string(action) or ""
+        if INSTALLED in text:
+            from eventkit.perception.stage import installed_detectors
+
+            text = text.replace(INSTALLED, ", ".join(sorted(installed_detectors())) or "none")
+        return text
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse, but usage errors are one line like every other error."""
+    """argparse, but usage errors are one line like every other error, and helps name the
+    installed detectors (:data:`INSTALLED`)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D401 - argparse's hook
         _fail(f"{message} (see '{self.prog} --help')")
@@ -254,22 +274,18 @@ def _add_stage_flag(p, default: str) -> None:
                    help=f"last stage to run; earlier stages run too (default: {default})")
 
 
-def _detector_help() -> str:
-    from eventkit.perception.stage import installed_detectors
-
-    installed = ", ".join(sorted(installed_detectors())) or "none"
-    return ("the detector: snn (the spiking network, default), opencv (HoughLines on event "
-            "frames), MODULE:NAME (a plugin, docs/benchmark.md) or an installed "
-            f"eventkit.detectors entry point (installed: {installed}); its parameters: "
-            "--set detector.KEY=VALUE")
+DETECTOR_HELP = ("the detector: snn (the spiking network, default), opencv (HoughLines on "
+                 "event frames), MODULE:NAME (a plugin, docs/benchmark.md) or an installed "
+                 f"eventkit.detectors entry point (installed: {INSTALLED}); its parameters: "
+                 "--set detector.KEY=VALUE")
 
 
 def _add_detector_flag(p, *, many: bool = False) -> None:
     if many:
         p.add_argument("--detector", dest="detectors", action="append", default=[],
-                       metavar="NAME", help=_detector_help() + "; repeat to compare")
+                       metavar="NAME", help=DETECTOR_HELP + "; repeat to compare")
     else:
-        p.add_argument("--detector", metavar="NAME", help=_detector_help())
+        p.add_argument("--detector", metavar="NAME", help=DETECTOR_HELP)
 
 
 def _add_replay(sub) -> None:

@@ -55,7 +55,9 @@ def replay_task(path: str, *, stage: str, out: str | None, sets: Sequence[str] =
     return row
 
 
-def _table(results, extra: Sequence[dict[str, Any]] | None = None) -> pd.DataFrame:
+def results_table(results, extra: Sequence[dict[str, Any]] | None = None) -> pd.DataFrame:
+    """One row per task result (:class:`pipelines.executors.TaskResult`): its value, or
+    ``file``, ``status`` ``failed`` and ``error``; ``extra[i]`` opens row ``i``."""
     rows = []
     for i, r in enumerate(results):
         base = dict(extra[i]) if extra else {}
@@ -116,7 +118,7 @@ def replay_many(paths: Sequence[str], *, stage: str = "pole", out: str | None = 
              for p in paths]
     results = run_tasks(tasks, executor=executor, workers=workers, scheduler=scheduler,
                         progress=progress, desc="replay", preload=PRELOAD)
-    return _table(results)
+    return results_table(results)
 
 
 def parse_grid(items: Sequence[str]) -> list[dict[str, str]]:
@@ -173,7 +175,7 @@ def sweep(folder: str | Path, grid: Sequence[str], *, out: str | Path | None = N
             params.append(combo)
     results = run_tasks(tasks, executor=executor, workers=workers, scheduler=scheduler,
                         progress=progress, desc="sweep", preload=PRELOAD)
-    return _table(results, params)
+    return results_table(results, params)
 
 
 def higher_is_better(metric: str) -> bool | None:

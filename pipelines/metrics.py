@@ -28,11 +28,11 @@ import numpy as np
 import pandas as pd
 
 from eventkit.errors import CorruptFileError, EventkitError, printable
-from eventkit.io import h5in
 from eventkit.io.publish import written_atomically
 from eventkit.io.recording import Recording
 from eventkit.io.replayfile import ReplayFile, group_columns, plain
 from eventkit.io.schema import CONTROL, DEPTH, GROUND_TRUTH, HEADMOTION, POLE, SCENE, h5path, online
+from eventkit.perception.stage import BUILT_IN
 from pipelines.headmotion import gait_frequency_hz, headmotion_group
 from pipelines.pole_metrics import pole_detection, pole_errors, pole_good, truth_at
 
@@ -219,6 +219,8 @@ class _Inputs:
     """The evaluated ``pole``, ``depth``, ``control`` groups."""
     config: dict[str, Any]
     """The evaluated outputs' configuration."""
+    made_by: Any
+    """The evaluated file's ``detector`` attribute (JSON text, or None in older files)."""
     headmotion: tuple[str, dict[str, Any], tuple[np.ndarray, ...]] | EventkitError
     """:func:`_headmotion`: where the analysis comes from (``replay`` or ``computed``), its
     attributes and series, or why there is none."""
@@ -246,7 +248,8 @@ def _read_replay(replay_path: Path, recording_path: Path):
         hm = None
         if HEADMOTION in replay:
             hm = (replay.group_attrs(HEADMOTION) or {}, replay.columns(HEADMOTION) or {})
-    return groups, config, hm
+        made_by = replay.attrs.get("detector")
+    return groups, config, hm, made_by
 
 
 def _headmotion(rec: Recording, stored):
@@ -286,9 +289,10 @@ def _read_inputs(recording_path: Path, replay_path: Path | None) -> _Inputs:
         rec_config = dict(rec.config)
         stored = None
         if replay_path is not None:
-            groups, config, stored = _read_replay(replay_path, recording_path)
+            groups, config, stored, made_by = _read_replay(replay_path, recording_path)
         else:
             groups, config = online_rows, rec_config
+            made_by = plain(h5.attrs.get("detector"))
         calibration = h5.get(online(HEADMOTION))
         return _Inputs(
             truth=group_columns(h5, GROUND_TRUTH), rec_config=rec_config,
@@ -298,7 +302,8 @@ def _read_inputs(recording_path: Path, replay_path: Path | None) -> _Inputs:
             calibration=({k: plain(v) for k, v in calibration.attrs.items()}
                          if calibration is not None else {}),
             width=rec.width, evaluated="online" if replay_path is None else "replay",
-            groups=groups, config=config, headmotion=_headmotion(rec, stored))
+            groups=groups, config=config, made_by=made_by,
+            headmotion=_headmotion(rec, stored))
 
 
 def _identity(inp: _Inputs, recording_path: Path, replay_path: Path | None) -> dict[str, Any]:
@@ -322,21 +327,22 @@ def _identity(inp: _Inputs, recording_path: Path, replay_path: Path | None) -> d
     }
 
 
-def _detector_columns(path: Path, spec: str) -> dict[str, Any]:
+def _detector_columns(inp: _Inputs, spec: str) -> dict[str, Any]:
     """Who made the poles: the ``detector`` attribute the replay (or the closed loop) wrote,
-    as columns; files without it name a built-in detector by its spec alone."""
-    with h5in.open_h5(path) as h5:
-        text = h5.attrs.get("detector")
+    as columns; files without it name a built-in detector by its spec alone. A plugin
+    answers poles itself, so no pole method ran (``pole_method`` is ``plugin``)."""
     try:
-        found = json.loads(plain(text)) if text is not None else {}
+        found = json.loads(inp.made_by) if inp.made_by is not None else {}
     except (TypeError, ValueError):
         found = {}
-    builtin = {"snn": ("eventkit.perception.snn", "HoughSNN"),
-               "opencv": ("eventkit.perception.framehough", "FrameHough")}.get(spec, ("", ""))
-    return {"detector_module": str(found.get("module", builtin[0])),
-            "detector_class": str(found.get("name", builtin[1])),
-            "detector_version": str(found.get("version", "")),
-            "detector_params": json.dumps(found.get("params", {}), sort_keys=True)}
+    builtin = BUILT_IN.get(spec, ("", ""))
+    out = {"detector_module": str(found.get("module", builtin[0])),
+           "detector_class": str(found.get("name", builtin[1])),
+           "detector_version": str(found.get("version", "")),
+           "detector_params": json.dumps(found.get("params", {}), sort_keys=True)}
+    if spec and spec not in BUILT_IN:
+        out["pole_method"] = "plugin"
+    return out
 
 
 def _pole_row(inp: _Inputs) -> dict[str, Any]:
@@ -457,9 +463,7 @@ def recording_metrics(recording_path: str | os.PathLike,
     replay_path = None if replay_path is None else Path(replay_path)
     inp = _read_inputs(recording_path, replay_path)
     row = _identity(inp, recording_path, replay_path)
-    row |= _detector_columns(replay_path or recording_path, row["detector"])
-    if row["detector_module"] and not row["detector_module"].startswith("eventkit."):
-        row["pole_method"] = "plugin"  # a plugin answers poles itself: no pole method ran
+    row |= _detector_columns(inp, row["detector"])
     for stage in (_pole_row, _depth_row, _headmotion_row, _control_row):
         row |= stage(inp)
     return _lead(row, LEADING)

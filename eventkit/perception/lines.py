@@ -296,18 +296,22 @@ def _stats(theta, rho, t, w) -> tuple:
     return (w @ theta) / sw, rm, sw, tm, float(w @ (dt * dt)), float(w @ (dt * (rho - rm)))
 
 
+def _float_columns(theta, rho, t, weight) -> tuple[np.ndarray, ...]:
+    """The spikes' columns as float64, and their weights (1 where None)."""
+    th = np.asarray(theta, np.float64)
+    w = np.ones(th.size) if weight is None else np.asarray(weight, np.float64)
+    return th, np.asarray(rho, np.float64), np.asarray(t, np.float64), w
+
+
 def follow_motion(lines: np.ndarray, theta, rho, t, weight=None, *, cluster_dtheta_deg=3,
                   cluster_drho_px=3, iterations=3) -> np.ndarray:
     """:func:`follow_motion_reference`, by a numba kernel (the same result, to rounding)."""
     if lines.size == 0:
         return lines
-    th = np.asarray(theta, np.float64)
-    r = np.asarray(rho, np.float64)
-    tt = np.asarray(t, np.float64)
-    w = np.ones(th.size) if weight is None else np.asarray(weight, np.float64)
+    th, r, tt, w = _float_columns(theta, rho, t, weight)
     start = np.stack([lines[f] for f in LINE_DTYPE.names], axis=1).astype(np.float64)
     stats, ok = follow_kernel(start, th, r, tt, w, cluster_dtheta_deg + 0.5,
-                               cluster_drho_px + 0.5, iterations)
+                              cluster_drho_px + 0.5, iterations)
     res = np.empty(int(ok.sum()), LINE_DTYPE)
     for i, name in enumerate(LINE_DTYPE.names):
         res[name] = stats[ok, i]
@@ -339,10 +343,7 @@ def follow_motion_reference(lines: np.ndarray, theta, rho, t, weight=None, *,
     """
     if lines.size == 0:
         return lines
-    th = np.asarray(theta, np.float64)
-    r = np.asarray(rho, np.float64)
-    tt = np.asarray(t, np.float64)
-    w = np.ones(th.size) if weight is None else np.asarray(weight, np.float64)
+    th, r, tt, w = _float_columns(theta, rho, t, weight)
     taken = np.zeros(th.size, bool)
     out = []
     for line in lines:

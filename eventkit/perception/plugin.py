@@ -29,7 +29,12 @@ from eventkit.errors import EventkitError
 from eventkit.events import EVENT_DTYPE, check_monotonic
 from eventkit.perception.pole.detector import POLE_DTYPE
 from eventkit.perception.slots import advance, check_not_before
-from eventkit.perception.stage import DETECTORS, ENTRY_POINT_GROUP, installed_detectors
+from eventkit.perception.stage import (
+    BUILT_IN,
+    DETECTORS,
+    ENTRY_POINT_GROUP,
+    installed_detectors,
+)
 
 
 class PluginError(EventkitError):
@@ -70,11 +75,6 @@ def load_detector(spec: str) -> Callable[..., Any]:
     if not callable(obj):
         raise PluginError(f"--detector {spec}: {attr} is not a class or function")
     return obj
-
-
-BUILT_IN = {"snn": ("eventkit.perception.snn", "HoughSNN"),
-            "opencv": ("eventkit.perception.framehough", "FrameHough")}
-"""The built-in detectors' modules and classes (their poles: the pole detector's)."""
 
 
 def provenance(spec: str, params: Mapping[str, Any]) -> dict[str, Any]:

@@ -34,6 +34,11 @@ DETECTORS = ("snn", "opencv")
 """The built-in detectors: the spiking network or OpenCV's HoughLines (then the pole
 detector); any other ``--detector`` names a plugin (:mod:`eventkit.perception.plugin`)."""
 
+BUILT_IN = {"snn": ("eventkit.perception.snn", "HoughSNN"),
+            "opencv": ("eventkit.perception.framehough", "FrameHough")}
+"""The built-in detectors' modules and classes (their poles: the pole detector's), for the
+provenance of what they made."""
+
 ENTRY_POINT_GROUP = "eventkit.detectors"
 """Installed packages offer detectors under this entry-point group."""
 

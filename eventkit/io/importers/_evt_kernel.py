@@ -68,6 +68,21 @@ def _bounds(err, i, x, y):
     err[3] = y
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _count_skipped(kind, counts, continued):
+    """Count a word of type ``kind`` that carries no event: a trigger, an OTHERS word, a
+    CONTINUED word (type 0xF, or ``continued`` as well: EVT 3.0's CONTINUED_4 is 0x7), or a
+    reserved type."""
+    if kind == 0xA:
+        counts[C_TRIGGERS] += 1
+    elif kind == 0xE:
+        counts[C_OTHERS] += 1
+    elif kind == 0xF or kind == continued:
+        counts[C_CONTINUED] += 1
+    else:
+        counts[C_UNKNOWN] += 1
+
+
 @numba.njit(cache=True, nogil=True)
 def decode_evt3_kernel(words, start, state, counts, err, out, width, height):
     """Decode 16-bit EVT 3.0 ``words[start:]``; returns ``(events written, next word)``."""
@@ -140,14 +155,8 @@ def decode_evt3_kernel(words, start, state, counts, err, out, width, height):
             if payload != high:
                 low = 0  # until the TIME_LOW that follows
             high = payload
-        elif kind == 0xA:
-            counts[C_TRIGGERS] += 1
-        elif kind == 0xE:
-            counts[C_OTHERS] += 1
-        elif kind == 0x7 or kind == 0xF:
-            counts[C_CONTINUED] += 1
         else:
-            counts[C_UNKNOWN] += 1
+            _count_skipped(kind, counts, 0x7)
         if not failed:
             i += 1
     counts[C_EVENTS] += n
@@ -205,14 +214,8 @@ def decode_evt2_kernel(words, start, state, counts, err, out, width, height):
             n += 1
         elif kind == 0x8:
             base = _evt2_time_high(base, w & 0xFFFFFFF, counts, False)
-        elif kind == 0xA:
-            counts[C_TRIGGERS] += 1
-        elif kind == 0xE:
-            counts[C_OTHERS] += 1
-        elif kind == 0xF:
-            counts[C_CONTINUED] += 1
         else:
-            counts[C_UNKNOWN] += 1
+            _count_skipped(kind, counts, 0xF)
         i += 1
     counts[C_EVENTS] += n
     state[S2_STARTED] = started
@@ -258,14 +261,8 @@ def decode_evt21_kernel(words, start, state, counts, err, out, width, height,
                     n += 1
         elif kind == 0x8:
             base = _evt2_time_high(base, hi & 0xFFFFFFF, counts, True)
-        elif kind == 0xA:
-            counts[C_TRIGGERS] += 1
-        elif kind == 0xE:
-            counts[C_OTHERS] += 1
-        elif kind == 0xF:
-            counts[C_CONTINUED] += 1
         else:
-            counts[C_UNKNOWN] += 1
+            _count_skipped(kind, counts, 0xF)
         if not failed:
             i += 1
     counts[C_EVENTS] += n
